@@ -1,0 +1,50 @@
+# Every target runs inside .venv (created by `make install`).
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+RUNS   ?= runs
+# `make train` picks the paper config on a GPU machine, the small cpu config otherwise.
+BACKEND = $(shell $(PY) -c "import jax; print(jax.default_backend())" 2>/dev/null)
+TRAIN_CONFIG ?= $(if $(filter gpu cuda,$(BACKEND)),paper,cpu)
+
+.PHONY: install test test-fast train sweep eval reproduce catch bench oracle clean
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml constraints/cpu-lock.txt
+	python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	# The pinned CPU set: jax 0.6.2 keeps MJX fast on CPU (see README).
+	$(PIP) install -q -c constraints/cpu-lock.txt -e ".[dev]"
+	touch $@
+
+test: install
+	$(PY) -m pytest -q tests
+
+train: install
+	$(PY) -m experiments.train --config $(TRAIN_CONFIG) --out $(RUNS)/train-$(TRAIN_CONFIG)
+
+sweep: install
+	$(PY) -m experiments.sweep --config smoke --out $(RUNS)/sweep --seeds 2 --lr 1e-4 3e-4
+
+eval: install
+	$(PY) -m experiments.evaluate --checkpoint $(RUNS)/train-$(TRAIN_CONFIG) \
+	  --scenarios experiments/scenarios/hard --trials 20 --out $(RUNS)/eval-$(TRAIN_CONFIG)/hard.json
+
+reproduce: install
+	$(PY) -m experiments.reproduce --out $(RUNS)/reproduce
+
+catch: install
+	$(PY) -m experiments.catch train --config default --out $(RUNS)/catch
+
+bench: install
+	$(PY) -m experiments.bench --suite env --batch 16 --json $(RUNS)/bench/env.json
+	$(PY) -m experiments.bench --suite networks --batch 2 --json $(RUNS)/bench/networks.json
+	$(PY) -m experiments.bench --suite catch --json $(RUNS)/bench/catch.json
+	$(PY) -m experiments.bench --suite train --json $(RUNS)/bench/train.json
+
+oracle: install
+	$(PY) -m experiments.oracle --trials 20 --json $(RUNS)/oracle.json
+
+clean:
+	rm -rf $(RUNS) .pytest_cache

@@ -1,0 +1,42 @@
+"""Benchmarks: ``python -m experiments.bench --suite {env,networks,train,catch}``.
+
+Each suite lives in ``experiments/benchmarks/<suite>.py`` and exposes
+``add_arguments(parser)`` and ``run(args) -> dict``. Every result carries the
+device it was measured on; ``--json OUT`` also writes it to disk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+from experiments.common import device_info, write_json_atomic
+
+SUITES = ("env", "networks", "train", "catch")
+
+
+def main(argv: list[str] | None = None) -> int:
+  argv = sys.argv[1:] if argv is None else argv
+  pre = argparse.ArgumentParser(add_help=False)
+  pre.add_argument("--suite", choices=SUITES, required=True)
+  known, _ = pre.parse_known_args(argv)
+  module = importlib.import_module(f"experiments.benchmarks.{known.suite}")
+
+  parser = argparse.ArgumentParser(description=__doc__)
+  parser.add_argument("--suite", choices=SUITES, required=True)
+  parser.add_argument("--json", default=None, help="write the results here")
+  module.add_arguments(parser)
+  args = parser.parse_args(argv)
+
+  result = module.run(args)
+  result = {"suite": args.suite, "device": device_info(), **result}
+  print(json.dumps(result, indent=2, default=str))
+  if args.json:
+    write_json_atomic(args.json, result)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())
