@@ -1,0 +1,217 @@
+"""Q-network benchmark: ``python -m experiments.bench --suite networks --batch B --json OUT``.
+
+Measures, per compute dtype:
+- Q-map inferences/s: one inference = both maps (push and grasp), all R rotations, one scene (`QNetwork.apply`).
+- SGD steps/s: one DQN-like update on a batch of B scenes: forward the executed rotation k and k + R/2 (the grasp
+  symmetry label VPG back-propagates) with gradients, Huber loss on the executed pixel only, optax SGD with momentum
+  0.9 and weight decay 2e-5 (the paper's optimiser).
+- FLOPs per inference / per step from XLA's cost analysis of the compiled functions, achieved TFLOP/s, and the
+  fraction of the device's peak.
+
+Peaks used (per dtype, dense, no sparsity): H100 / H200 bfloat16: 800 TFLOP/s (a large bf16 matmul measured on the
+project's H100; the datasheet says 989). float32: 67 TFLOP/s, the H100 SXM non-tensor FP32 peak. XLA's default
+precision lets float32 convs run on TF32 tensor cores on Hopper, so the float32 result also reports the fraction of
+the dense TF32 datasheet peak (495 TFLOP/s); pass --fp32-precision highest to forbid TF32. Other devices: no peak
+unless --peak-tflops is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import time
+from typing import Any
+
+PEAK_TFLOPS = {"bfloat16": 800.0, "float32": 67.0}
+TF32_PEAK_TFLOPS = 495.0
+_HOPPER = ("H100", "H200", "GH200")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+  parser.add_argument("--batch", type=int, default=2, help="scenes per inference call / per SGD step")
+  parser.add_argument("--resolution", type=int, default=224, help="heightmap side (pixels)")
+  parser.add_argument("--arch", default="resnet50", help="trunk arch (resnet50 = paper; tiny for a CPU check)")
+  parser.add_argument("--dtype", choices=("float32", "bfloat16", "both"), default="both")
+  parser.add_argument("--iters", type=int, default=10, help="timed calls per measurement")
+  parser.add_argument("--warmup", type=int, default=2, help="untimed calls after compiling")
+  parser.add_argument("--output-stride", type=int, default=None, help="dilate the trunk to this stride")
+  parser.add_argument("--norm", choices=("group", "batch"), default="group")
+  parser.add_argument("--head", choices=("vpg", "git"), default="vpg")
+  parser.add_argument("--shared-trunk", action="store_true", help="one trunk, two heads (GIT) instead of two nets")
+  parser.add_argument("--no-cam", action="store_true", help="ablation: no channel attention")
+  parser.add_argument("--skip-train", action="store_true", help="only measure inference")
+  parser.add_argument("--fp32-precision", choices=("default", "highest"), default="default",
+                      help="matmul/conv precision of float32 runs (default allows TF32 on GPUs)")
+  parser.add_argument("--peak-tflops", type=float, default=None,
+                      help="override the device peak (TFLOP/s) used for the fraction, for every dtype")
+
+
+def _flops(compiled: Any) -> float | None:
+  """Total FLOPs of a compiled XLA executable; cost_analysis() is a dict on new jax, a list of dicts on old."""
+  try:
+    cost = compiled.cost_analysis()
+  except Exception:  # some backends do not implement it
+    return None
+  if isinstance(cost, (list, tuple)):
+    cost = cost[0] if cost else None
+  if not cost or "flops" not in cost:
+    return None
+  return float(cost["flops"])
+
+
+def _time(fn, args, iters: int, warmup: int) -> float:
+  """Seconds per call of `fn(*args)` (outputs blocked on, so asynchronous dispatch is not mistaken for speed)."""
+  import jax
+
+  for _ in range(warmup):
+    jax.block_until_ready(fn(*args))
+  start = time.perf_counter()
+  for _ in range(iters):
+    out = fn(*args)
+  jax.block_until_ready(out)
+  return (time.perf_counter() - start) / iters
+
+
+def _peak(dtype: str, device: dict, override: float | None) -> float | None:
+  if override is not None:
+    return override
+  if device["platform"] == "gpu" and any(h in device["device_kind"] for h in _HOPPER):
+    return PEAK_TFLOPS[dtype]
+  return None
+
+
+def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+  import optax
+
+  from networks.q_maps import QNetConfig, make_q_network
+  from networks.resnet import count_params
+
+  cfg = QNetConfig(arch=args.arch, compute_dtype=dtype, output_stride=args.output_stride, norm=args.norm,
+                   head=args.head, shared_trunk=args.shared_trunk, cam=not args.no_cam)
+  net = make_q_network(cfg, args.resolution)
+  n, b, r = args.resolution, args.batch, cfg.num_rotations
+  variables = jax.jit(net.init)(jax.random.PRNGKey(1234))
+  rng = np.random.default_rng(0)
+  colour = jnp.asarray(rng.uniform(0, 1, (b, n, n, 3)), jnp.float32)
+  depth = jnp.asarray(rng.uniform(0, 0.1, (b, n, n)), jnp.float32)
+  mask = jnp.asarray(rng.uniform(0, 1, (b, n, n)) > 0.9, jnp.float32)
+
+  result: dict[str, Any] = {
+      "compute_dtype": dtype,
+      "padded_size": net.padded_size,
+      "padding_area_ratio": round(net.padded_size ** 2 / n ** 2, 3),
+      "q_cells_per_rotation": f"{net.feature_size}x{net.feature_size}",
+      "stride": cfg.stride,
+      "params": count_params(variables["params"]),
+  }
+  peak = _peak(dtype, device, args.peak_tflops)
+
+  # Inference: all R rotations of B scenes through the trunk as one batch of B * R canvases.
+  t0 = time.perf_counter()
+  infer = jax.jit(net.apply).lower(variables, colour, depth, mask).compile()
+  result["infer_compile_s"] = round(time.perf_counter() - t0, 2)
+  sec = _time(infer, (variables, colour, depth, mask), args.iters, args.warmup)
+  flops = _flops(infer)
+  result["infer_ms_per_call"] = round(sec * 1e3, 3)
+  result["inferences_per_s"] = round(b / sec, 2)
+  if flops is not None:
+    result["gflops_per_inference"] = round(flops / b / 1e9, 3)
+    achieved = flops / sec / 1e12
+    result["infer_tflops_per_s"] = round(achieved, 3)
+    if peak:
+      result["infer_fraction_of_peak"] = round(achieved / peak, 4)
+      if dtype == "float32" and args.peak_tflops is None:
+        result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
+
+  # The rotation resampling alone, to show it is cheap next to the trunk.
+  from networks import rotation
+  from networks.q_maps import normalise_inputs
+
+  def rotate_only(colour, depth, mask):
+    raw = jnp.concatenate([colour, depth[..., None], mask[..., None]], -1)
+    angles = jnp.broadcast_to(rotation.rotation_angles(jnp.arange(r), r), (b, r))
+    canvas = normalise_inputs(rotation.rotate_and_pad(raw, angles, net.padded_size, cfg.rotation_padding))
+    maps = canvas[..., :net.feature_size * cfg.stride:cfg.stride, :net.feature_size * cfg.stride:cfg.stride, 0]
+    return rotation.unrotate_crop_upsample(maps, angles, (n, n), net.padded_size, cfg.stride)
+
+  rot = jax.jit(rotate_only).lower(colour, depth, mask).compile()
+  result["rotation_resample_ms_per_call"] = round(_time(rot, (colour, depth, mask), args.iters, args.warmup) * 1e3, 3)
+
+  if not args.skip_train:
+    tx = optax.chain(optax.add_decayed_weights(2e-5), optax.sgd(1e-4, momentum=0.9))
+    opt_state = jax.jit(tx.init)(variables["params"])
+    # A DQN-like batch: executed primitive, rotation and pixel per scene, and a target value.
+    primitive = jnp.asarray(rng.integers(0, 2, b), jnp.int32)
+    k = jnp.asarray(rng.integers(0, r, b), jnp.int32)
+    rows = jnp.asarray(rng.integers(0, n, b), jnp.int32)
+    cols = jnp.asarray(rng.integers(0, n, b), jnp.int32)
+    target = jnp.asarray(rng.uniform(0, 1, b), jnp.float32)
+    rotations = jnp.stack([k, (k + r // 2) % r], axis=1)
+
+    def loss_fn(params, batch_stats):
+      vs = {"params": params, **({"batch_stats": batch_stats} if batch_stats is not None else {})}
+      (q_push, q_grasp), new_vs = net.apply_rotations(vs, colour, depth, mask, rotations, True)
+      idx = jnp.arange(b)
+      q_k = jnp.where(primitive == 0, q_push[idx, 0, rows, cols], q_grasp[idx, 0, rows, cols])
+      loss = optax.huber_loss(q_k, target)
+      # A parallel-jaw grasp at k is the grasp at k + R/2: VPG trains that rotation with the same label.
+      loss = loss + jnp.where(primitive == 1, optax.huber_loss(q_grasp[idx, 1, rows, cols], target), 0.0)
+      return jnp.mean(loss), new_vs.get("batch_stats")
+
+    def sgd_step(params, batch_stats, opt_state):
+      (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, batch_stats)
+      updates, opt_state = tx.update(grads, opt_state, params)
+      return optax.apply_updates(params, updates), batch_stats, opt_state, loss
+
+    state = (variables["params"], variables.get("batch_stats"), opt_state)
+    t0 = time.perf_counter()
+    step = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state).compile()
+    result["train_compile_s"] = round(time.perf_counter() - t0, 2)
+    for _ in range(args.warmup):
+      state = step(*state)[:3]
+    jax.block_until_ready(state)
+    start = time.perf_counter()
+    for _ in range(args.iters):
+      *state, loss = step(*state)
+    jax.block_until_ready(loss)
+    sec = (time.perf_counter() - start) / args.iters
+    result["sgd_steps_per_s"] = round(1.0 / sec, 3)
+    result["sgd_ms_per_step"] = round(sec * 1e3, 3)
+    result["sgd_batch_scenes"] = b
+    result["sgd_final_loss"] = float(loss)
+    flops = _flops(step)
+    if flops is not None:
+      result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
+      achieved = flops / sec / 1e12
+      result["sgd_tflops_per_s"] = round(achieved, 3)
+      if peak:
+        result["sgd_fraction_of_peak"] = round(achieved / peak, 4)
+  result["peak_tflops_used"] = peak
+  return result
+
+
+def run(args: argparse.Namespace) -> dict:
+  import jax
+
+  from experiments.common import device_info
+
+  if args.batch < 1 or args.iters < 1 or args.warmup < 0:
+    raise ValueError(f"--batch ({args.batch}) and --iters ({args.iters}) must be >= 1 and --warmup >= 0")
+  device = device_info()
+  dtypes = ("float32", "bfloat16") if args.dtype == "both" else (args.dtype,)
+  results = {}
+  for dtype in dtypes:
+    highest = dtype == "float32" and args.fp32_precision == "highest"
+    with jax.default_matmul_precision("highest") if highest else contextlib.nullcontext():
+      results[dtype] = _bench_dtype(args, dtype, device)
+  return {
+      "config": {"arch": args.arch, "resolution": args.resolution, "batch": args.batch, "iters": args.iters,
+                 "output_stride": args.output_stride, "norm": args.norm, "head": args.head,
+                 "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "fp32_precision": args.fp32_precision},
+      "peaks_note": "bf16 800 TFLOP/s (measured H100 matmul), fp32 67 TFLOP/s (H100 non-tensor); TF32 495",
+      "results": results,
+      "device_name": device["name"],
+  }

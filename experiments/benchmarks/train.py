@@ -1,0 +1,75 @@
+"""Benchmark of the whole trainer: ``python -m experiments.bench --suite train [--config paper] [--batch B] [--iters N]``.
+
+One action = render + both Q-nets at all rotations + primitive physics + one
+update (for each of the B scenes). Reports end-to-end actions/s of the real
+compiled chunk, and, measured separately in the same process, the network part
+alone (forward + update, the scene frozen) and the physics part alone (random
+actions, no network), plus peak device memory where the backend reports it.
+Needs no orbax (nothing is checkpointed).
+"""
+
+from __future__ import annotations
+
+import time
+
+
+def add_arguments(parser) -> None:
+  parser.add_argument("--config", default="paper", help="named training config (experiments/configs.py)")
+  parser.add_argument("--batch", type=int, default=None, help="scenes B (default: the config's)")
+  parser.add_argument("--iters", type=int, default=10, help="iterations per timed chunk")
+  parser.add_argument("--repeats", type=int, default=2, help="timed chunks per measurement (after a warm-up)")
+  parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+
+def _time_chunk(fn, state, hparams, repeats):
+  import jax
+
+  t0 = time.perf_counter()
+  state, _ = fn(state, hparams)
+  jax.block_until_ready(state)
+  compile_s = time.perf_counter() - t0
+  times = []
+  for _ in range(repeats):
+    t0 = time.perf_counter()
+    state, _ = fn(state, hparams)
+    jax.block_until_ready(state)
+    times.append(time.perf_counter() - t0)
+  return state, compile_s, min(times)
+
+
+def run(args) -> dict:
+  import jax
+
+  from experiments import configs as configs_lib
+  from mjx_grasp.agents import dqn
+  from mjx_grasp.agents import replay as replay_lib
+
+  overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
+                                      f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
+  if args.batch is not None:
+    overrides.append(f"train.num_scenes={args.batch}")
+  cfg = configs_lib.get_config(args.config, overrides)
+  trainer = dqn.make_train(cfg.train)
+  hparams = configs_lib.make_hparams(cfg, trainer.env)
+  t0 = time.perf_counter()
+  state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
+  jax.block_until_ready(state)
+  init_s = time.perf_counter() - t0
+  b, n = cfg.train.num_scenes, args.iters
+  result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
+            "replay_bytes": replay_lib.nbytes(state.replay),
+            "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network)}
+  for name, fn in (("end_to_end", trainer.run_chunk), ("network_only", trainer.learner_chunk),
+                   ("env_only", trainer.env_chunk)):
+    state, compile_s, best = _time_chunk(fn, state, hparams, args.repeats)
+    result[name] = {"actions_per_s": n * b / best, "s_per_iteration": best / n, "compile_s": compile_s}
+  e2e = result["end_to_end"]["s_per_iteration"]
+  result["share_network"] = result["network_only"]["s_per_iteration"] / e2e
+  result["share_env"] = result["env_only"]["s_per_iteration"] / e2e
+  stats = None
+  try:
+    stats = jax.devices()[0].memory_stats()
+  except Exception:  # noqa: BLE001 - backends without memory stats
+    stats = None
+  result["peak_memory_bytes"] = (stats or {}).get("peak_bytes_in_use")
+  return result

@@ -1,0 +1,513 @@
+"""Ball catching with a BPTT recurrent actor-critic: train, evaluate, reproduce the paper's experiments.
+
+  python -m experiments.catch train --config default --out runs/catch [--set key=value ...]
+  python -m experiments.catch evaluate --checkpoint runs/catch --out eval.json [--force none|constant|random]
+  python -m experiments.catch reproduce --out runs/catch-reproduce [--seeds 3] [--set key=value ...]
+
+Configs: default (RNN, no force), ff, rnn_const_force, rnn_random_force, ff_random_force, smoke (tests).
+Test grid: robot start offsets -4, -2, 0, 2, 4 m (from the centre of the landing range, 12 m from the launcher)
+x landing points 8, 10, 12, 14, 16 m; a catch is the robot within ``catch_radius`` (0.5 m) of the landing point
+when the ball lands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+TEST_STARTS = (-4.0, -2.0, 0.0, 2.0, 4.0)
+TEST_LANDINGS = (8.0, 10.0, 12.0, 14.0, 16.0)
+FORCE_TESTS = ("none", "constant", "random")
+
+
+@dataclasses.dataclass(frozen=True)
+class CatchSettings:
+  """Every setting a run can have (``--set key=value`` overrides any of them)."""
+
+  network: str = "rnn"
+  hidden: int = 20
+  num_envs: int = 64
+  num_iterations: int = 1640
+  truncation: int = 0
+  optimiser: str = "adam"
+  control_period: int = 20
+  target: str = "landing"
+  force_mode: str = "none"
+  noise_decay_steps: float = 1e6
+  wheel_radius: float = 0.4
+  lr: float = 0.003
+  alpha: float = 1.0
+  gamma: float = 0.9
+  sigma: float = 2.0
+  force_magnitude: float = 0.5
+  catch_radius: float = 0.5
+  seed: int = 0
+  log_every: int = 410
+
+  def train_config(self):
+    from mjx_grasp.agents.actor_critic import TrainConfig
+    from mjx_grasp.ball_catch.env import CatchEnvConfig
+
+    env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
+                         wheel_radius=self.wheel_radius)
+    return TrainConfig(env=env, network=self.network, hidden=self.hidden, num_envs=self.num_envs,
+                       num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
+                       noise_decay_steps=self.noise_decay_steps)
+
+  def hparams(self):
+    from mjx_grasp.agents.actor_critic import HParams
+
+    return HParams(lr=self.lr, alpha=self.alpha, gamma=self.gamma, sigma=self.sigma,
+                   force_magnitude=self.force_magnitude)
+
+
+CONFIGS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "ff": {"network": "ff"},
+    "rnn_const_force": {"force_mode": "constant"},
+    "rnn_random_force": {"force_mode": "random"},
+    "ff_random_force": {"network": "ff", "force_mode": "random"},
+    "ff_const_force": {"network": "ff", "force_mode": "constant"},
+    # Tiny and quick, for tests: a few updates of a few trials.
+    "smoke": {"num_envs": 4, "num_iterations": 6, "log_every": 3, "hidden": 6},
+}
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
+  """Parses ``key=value`` strings against CatchSettings' fields, rejecting unknown keys by name."""
+  fields = {f.name: f for f in dataclasses.fields(CatchSettings)}
+  out: dict[str, Any] = {}
+  for pair in pairs or []:
+    if "=" not in pair:
+      raise ValueError(f"--set {pair!r} is not key=value; e.g. --set lr=0.003.")
+    key, value = pair.split("=", 1)
+    if key not in fields:
+      raise ValueError(f"--set {key!r} is not a setting; known settings: {', '.join(sorted(fields))}.")
+    kind = type(fields[key].default)
+    try:
+      out[key] = kind(float(value)) if kind is int and value.replace(".", "").isdigit() else kind(value)
+    except ValueError as e:
+      raise ValueError(f"--set {key}={value!r}: expected a {kind.__name__}.") from e
+  return out
+
+
+def make_settings(config: str, overrides: dict[str, Any] | None = None) -> CatchSettings:
+  if config not in CONFIGS:
+    raise ValueError(f"--config {config!r} is unknown; choose one of {', '.join(CONFIGS)}.")
+  return CatchSettings(**{**CONFIGS[config], **(overrides or {})})
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+def _save(directory: str, params, metadata: dict) -> None:
+  """Saves the network parameters via mjx_grasp.checkpoint if present, else as .npz + .json (atomic)."""
+  try:
+    from mjx_grasp.checkpoint import save_checkpoint  # written in parallel by another engineer
+  except ImportError:
+    save_checkpoint = None
+  if save_checkpoint is not None:
+    save_checkpoint(directory, int(metadata.get("iteration", 0)), params, metadata=metadata)
+    return
+  import jax
+
+  os.makedirs(directory, exist_ok=True)
+  leaves, _ = jax.tree_util.tree_flatten_with_path(params)
+  arrays = {jax.tree_util.keystr(path): np.asarray(leaf) for path, leaf in leaves}
+  fd, tmp = tempfile.mkstemp(dir=directory, suffix=".npz")
+  with os.fdopen(fd, "wb") as f:
+    np.savez(f, **arrays)
+  os.replace(tmp, os.path.join(directory, "params.npz"))
+  from experiments.common import write_json_atomic
+
+  write_json_atomic(os.path.join(directory, "checkpoint.json"), metadata)
+
+
+def _load(directory: str):
+  """Returns (params, metadata) saved by ``_save``."""
+  import jax
+
+  settings_path = os.path.join(directory, "checkpoint.json")
+  npz = os.path.join(directory, "params.npz")
+  if os.path.exists(npz) and os.path.exists(settings_path):
+    with open(settings_path) as f:
+      metadata = json.load(f)
+    settings = CatchSettings(**metadata["settings"])
+    template = _template_params(settings)
+    data = np.load(npz)
+    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
+    values = []
+    for path, _ in leaves:
+      key = jax.tree_util.keystr(path)
+      if key not in data:
+        raise FileNotFoundError(f"{npz} lacks parameter {key}; re-train or pass the right --checkpoint.")
+      values.append(data[key])
+    return jax.tree_util.tree_unflatten(treedef, values), metadata
+  try:
+    from mjx_grasp.checkpoint import read_metadata, restore_checkpoint
+  except ImportError as e:
+    raise FileNotFoundError(f"no catch checkpoint (params.npz + checkpoint.json) in {directory}; run `python -m "
+                            f"experiments.catch train --out {directory}` first.") from e
+  metadata = read_metadata(directory)  # raises FileNotFoundError naming the path
+  template = _template_params(CatchSettings(**metadata["settings"]))
+  params, metadata = restore_checkpoint(directory, target=template)
+  return params, metadata
+
+
+def _template_params(settings: CatchSettings):
+  import jax
+  import jax.numpy as jnp
+
+  from mjx_grasp.agents.actor_critic import make_network
+
+  net = make_network(settings.train_config())
+  return net.init(jax.random.PRNGKey(0), net.initial_hidden(), jnp.zeros((2,), jnp.float32))
+
+
+# ------------------------------------------------------------------------------------------------ evaluation
+def _force_torques(force: str, magnitude: float, shape, seed: int = 123):
+  if force == "none":
+    return np.zeros(shape, np.float32)
+  if force == "constant":
+    return np.full(shape, magnitude, np.float32)
+  if force == "random":
+    return np.random.default_rng(seed).uniform(-magnitude, magnitude, shape).astype(np.float32)
+  raise ValueError(f"--force {force!r} is unknown; use one of {FORCE_TESTS}.")
+
+
+def evaluate_params(settings: CatchSettings, params, force: str, env=None, network=None):
+  """Greedy trials on the test grid under ``force``; returns (summary dict, per-trial arrays)."""
+  import jax
+  import jax.numpy as jnp
+
+  from mjx_grasp.agents.actor_critic import catch_stats, make_network, rollout
+  from mjx_grasp.ball_catch.env import CatchEnv
+
+  cfg = settings.train_config()
+  env = env or CatchEnv(cfg.env)
+  network = network or make_network(cfg)
+  s_grid, l_grid = np.meshgrid(np.asarray(TEST_STARTS, np.float32), np.asarray(TEST_LANDINGS, np.float32),
+                               indexing="ij")
+  torques = _force_torques(force, settings.force_magnitude, s_grid.shape)
+
+  @jax.jit
+  def run(params, starts, landings, torques):
+    state0 = jax.vmap(env.reset_to)(starts, landings, torques)
+    traj = rollout(env, network, params, state0, jax.random.PRNGKey(0), 0.0, settings.hparams().env_params())
+    err, caught = catch_stats(traj.final, settings.catch_radius)
+    return err, caught, traj
+
+  err, caught, traj = jax.device_get(run(params, jnp.asarray(s_grid.ravel()), jnp.asarray(l_grid.ravel()),
+                                         jnp.asarray(torques.ravel())))
+  err = err.reshape(s_grid.shape)
+  caught = caught.reshape(s_grid.shape)
+  by_start = {f"{s:+.0f}": {"catch_rate": float(caught[i].mean()), "mean_abs_error_m": float(err[i].mean())}
+              for i, s in enumerate(TEST_STARTS)}
+  summary = {"catch_rate": float(caught.mean()), "mean_abs_error_m": float(err.mean()), "by_start": by_start,
+             "force": force, "force_magnitude": settings.force_magnitude, "network": settings.network,
+             "catch_radius_m": settings.catch_radius, "starts_m": list(TEST_STARTS),
+             "landings_m": list(TEST_LANDINGS)}
+  return summary, {"err": err, "caught": caught, "torques": torques, "traj": traj}
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def _plt():
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  return plt
+
+
+def plot_trajectories(arrays, settings: CatchSettings, path: str, title: str, landing_index: int = 2) -> None:
+  """Figs. 4-7 style: robot and ball x over time from every start, ball height, actor and critic outputs."""
+  plt = _plt()
+  traj = arrays["traj"]
+  dt = settings.control_period * 0.01
+  n_l = len(TEST_LANDINGS)
+  fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+  for i, s in enumerate(TEST_STARTS):
+    b = i * n_l + landing_index
+    active = np.concatenate([[True], traj.active[:, b]])
+    t = np.arange(traj.robot_x.shape[0])[active] * dt
+    (line,) = axes[0].plot(t, traj.robot_x[active, b], label=f"robot, start {s:+.0f} m")
+    axes[1].plot(t, traj.actor[active, b], color=line.get_color())
+    axes[2].plot(t, traj.value[active, b], color=line.get_color())
+  b = landing_index
+  active = np.concatenate([[True], traj.active[:, b]])
+  t = np.arange(traj.robot_x.shape[0])[active] * dt
+  axes[0].plot(t, traj.ball_x[active, b], "k--", label="ball x")
+  ax_z = axes[0].twinx()
+  ax_z.plot(t, traj.ball_z[active, b], "k:", label="ball height")
+  ax_z.set_ylabel("ball height (m)")
+  axes[0].axhline(TEST_LANDINGS[landing_index], color="grey", lw=0.5)
+  axes[0].set_ylabel("x (m)")
+  axes[0].legend(fontsize=7, loc="upper left")
+  axes[1].set_ylabel("actor output")
+  axes[1].axhline(0.5, color="grey", lw=0.5)
+  axes[2].set_ylabel("critic output")
+  axes[2].set_xlabel("time (s)")
+  axes[0].set_title(title)
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def plot_training(metrics: dict, path: str, title: str) -> None:
+  plt = _plt()
+  keys = ("reward", "value", "catch_rate", "abs_error_m", "noise")
+  fig, axes = plt.subplots(len(keys), 1, figsize=(6, 9), sharex=True)
+  for ax, k in zip(axes, keys):
+    y = np.asarray(metrics[k])
+    y = y.reshape(-1, y.shape[-1]) if y.ndim > 1 else y[None]
+    for row in y:
+      ax.plot(row, lw=0.7)
+    ax.set_ylabel(k)
+  axes[0].set_title(title)
+  axes[-1].set_xlabel("iteration (one batch of trials)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------ commands
+def _progress(settings: CatchSettings, t0: float, compiled_at: list):
+  cfg = settings.train_config()
+
+  def callback(done, metrics):
+    now = time.time()
+    if not compiled_at:
+      compiled_at.append((now, done))
+    elapsed = now - t0
+    t_first, n_first = compiled_at[0]
+    rate = (done - n_first) / max(now - t_first, 1e-9) if done > n_first else float("nan")
+    eta = (settings.num_iterations - done) / rate if rate == rate and rate > 0 else float("nan")
+    steps_per_s = rate * cfg.control_steps_per_iteration * np.prod(np.shape(metrics["reward"])[:-1] or [1])
+    print(f"iter {done}/{settings.num_iterations}  {steps_per_s:,.0f} control steps/s  elapsed {elapsed:.0f}s  "
+          f"ETA {eta:.0f}s  reward {np.mean(metrics['reward'][..., -1]):.4f}  "
+          f"critic {np.mean(metrics['value'][..., -1]):.3f}  catch {np.mean(metrics['catch_rate'][..., -1]):.2f}  "
+          f"|err| {np.mean(metrics['abs_error_m'][..., -1]):.2f} m  noise {np.mean(metrics['noise'][..., -1]):.3f}",
+          flush=True)
+
+  return callback
+
+
+def train_settings(settings: CatchSettings, seeds=None, verbose: bool = True):
+  """Trains one run (``seeds`` None) or several seeds vmapped in one compiled call; returns (params, metrics)."""
+  import jax
+
+  from mjx_grasp.agents.actor_critic import make_train, run_chunks
+
+  cfg = settings.train_config()
+  hparams = settings.hparams()
+  train = make_train(cfg, catch_radius=settings.catch_radius)
+  chunk = max(1, min(settings.log_every, settings.num_iterations))
+  t0 = time.time()
+  callback = _progress(settings, t0, []) if verbose else None
+  if seeds is None:
+    state = jax.jit(train.init)(jax.random.PRNGKey(settings.seed), hparams)
+    run = jax.jit(lambda s, n: train.run(s, hparams, n), static_argnums=1)
+    state, metrics = run_chunks(run, state, settings.num_iterations, chunk, callback)
+  else:
+    rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds))
+    state = jax.jit(jax.vmap(train.init, in_axes=(0, None)))(rngs, hparams)
+    run = jax.jit(lambda s, n: jax.vmap(lambda si: train.run(si, hparams, n))(s), static_argnums=1)
+    state, metrics = run_chunks(run, state, settings.num_iterations, chunk, callback, time_axis=1)
+  return state.params, metrics, train
+
+
+def cmd_train(args) -> int:
+  from experiments.common import device_info, write_json_atomic
+
+  settings = make_settings(args.config, parse_overrides(args.set))
+  os.makedirs(args.out, exist_ok=True)
+  print(f"training {args.config}: {dataclasses.asdict(settings)}", flush=True)
+  t0 = time.time()
+  params, metrics, train = train_settings(settings)
+  train_s = time.time() - t0
+  with open(os.path.join(args.out, "metrics.jsonl"), "w") as f:
+    for i in range(settings.num_iterations):
+      f.write(json.dumps({"iteration": i + 1, **{k: float(v[i]) for k, v in metrics.items()}}) + "\n")
+  meta = {"settings": dataclasses.asdict(settings), "config": args.config, "iteration": settings.num_iterations,
+          "train_seconds": train_s, "device": device_info()}
+  _save(args.out, params, meta)
+  results = {}
+  for force in ("none",) + (() if settings.force_mode == "none" else (settings.force_mode,)):
+    summary, arrays = evaluate_params(settings, params, force, env=train.env, network=train.network)
+    summary["device"] = device_info()
+    results[force] = summary
+    write_json_atomic(os.path.join(args.out, f"eval_{force}.json"), summary)
+    plot_trajectories(arrays, settings, os.path.join(args.out, f"trajectories_{force}.png"),
+                      f"{settings.network.upper()} trained force={settings.force_mode}, tested force={force}")
+    print(f"eval force={force}: catch rate {summary['catch_rate']:.2f}, mean |err| "
+          f"{summary['mean_abs_error_m']:.2f} m", flush=True)
+  plot_training(metrics, os.path.join(args.out, "training.png"), f"{args.config} training")
+  print(f"done in {time.time() - t0:.0f}s (training {train_s:.0f}s); wrote {args.out}", flush=True)
+  return 0
+
+
+def cmd_evaluate(args) -> int:
+  from experiments.common import device_info, write_json_atomic
+
+  params, meta = _load(args.checkpoint)
+  settings = CatchSettings(**meta["settings"])
+  summary, _ = evaluate_params(settings, params, args.force)
+  summary["device"] = device_info()
+  write_json_atomic(args.out, summary)
+  print(json.dumps({k: summary[k] for k in ("catch_rate", "mean_abs_error_m", "force", "network")}))
+  return 0
+
+
+def cmd_reproduce(args) -> int:
+  """RNN and FF x (no force, constant force, random force) training, several seeds vmapped; 2x2 grid + table."""
+  import jax
+
+  from experiments.common import device_info, write_json_atomic
+
+  overrides = parse_overrides(args.set)
+  os.makedirs(args.out, exist_ok=True)
+  seeds = list(range(args.seeds))
+  results: dict[str, Any] = {}
+  examples: dict[str, Any] = {}
+  for network in ("rnn", "ff"):
+    for train_force in ("none", "constant", "random"):
+      settings = make_settings("default", {**overrides, "network": network, "force_mode": train_force})
+      print(f"== {network} trained with force={train_force}, seeds {seeds}", flush=True)
+      params, metrics, train = train_settings(settings, seeds=seeds)
+      tests = ("none", "constant") if train_force != "random" else ("none", "random")
+      for test in tests:
+        per_seed = []
+        for k in range(len(seeds)):
+          p = jax.tree_util.tree_map(lambda x: x[k], params)
+          summary, arrays = evaluate_params(settings, p, test, env=train.env, network=train.network)
+          per_seed.append(summary)
+          if k == 0:
+            examples[(network, train_force, test)] = (settings, arrays)
+        key = f"{network}/train_{train_force}/test_{test}"
+        rates = [s["catch_rate"] for s in per_seed]
+        errs = [s["mean_abs_error_m"] for s in per_seed]
+        results[key] = {"catch_rate_mean": float(np.mean(rates)), "catch_rate_std": float(np.std(rates)),
+                        "abs_error_mean_m": float(np.mean(errs)), "abs_error_std_m": float(np.std(errs)),
+                        "per_seed": per_seed}
+        print(f"{key}: catch {np.mean(rates):.2f} +- {np.std(rates):.2f}, |err| {np.mean(errs):.2f} m", flush=True)
+      plot_training(metrics, os.path.join(args.out, f"training_{network}_{train_force}.png"),
+                    f"{network} trained with force={train_force}")
+  write_json_atomic(os.path.join(args.out, "results.json"), {"results": results, "device": device_info(),
+                                                            "seeds": seeds, "overrides": overrides})
+  _write_table(results, os.path.join(args.out, "table.md"), len(seeds))
+  for network in ("rnn", "ff"):
+    settings, arrays = examples[(network, "none", "none")]
+    plot_trajectories(arrays, settings, os.path.join(args.out, f"fig4-7_trajectories_{network}.png"),
+                      f"{network.upper()}, no force (landing 12 m)")
+  _plot_force_grid(examples, os.path.join(args.out, "fig8-11_constant_force_grid.png"))
+  _plot_random_force(examples, os.path.join(args.out, "fig12-14_random_force.png"))
+  print(f"wrote {args.out}", flush=True)
+  return 0
+
+
+def _write_table(results, path, n_seeds) -> None:
+  rows = [("trained without force, tested without", "train_none/test_none"),
+          ("trained without force, tested with 0.5 Nm", "train_none/test_constant"),
+          ("trained with 0.5 Nm, tested without", "train_constant/test_none"),
+          ("trained with 0.5 Nm, tested with 0.5 Nm", "train_constant/test_constant"),
+          ("trained with random force, tested without", "train_random/test_none"),
+          ("trained with random force, tested with random", "train_random/test_random")]
+  lines = [f"Catch rate on the 5 x 5 test grid (catch radius 0.5 m) and mean |robot - landing| (m), mean +- std "
+           f"over {n_seeds} seeds.", "", "| condition | RNN catch | FF catch | RNN abs err (m) | FF abs err (m) |",
+           "| --- | --- | --- | --- | --- |"]
+  for label, key in rows:
+    r, f = results[f"rnn/{key}"], results[f"ff/{key}"]
+    lines.append(f"| {label} | {r['catch_rate_mean']:.2f} +- {r['catch_rate_std']:.2f} | "
+                 f"{f['catch_rate_mean']:.2f} +- {f['catch_rate_std']:.2f} | "
+                 f"{r['abs_error_mean_m']:.2f} +- {r['abs_error_std_m']:.2f} | "
+                 f"{f['abs_error_mean_m']:.2f} +- {f['abs_error_std_m']:.2f} |")
+  with open(path, "w") as fh:
+    fh.write("\n".join(lines) + "\n")
+
+
+def _plot_force_grid(examples, path: str, landing_index: int = 2) -> None:
+  """Figs. 8-11: RNN robot trajectories from starts -4..4 m, trained with/without x tested with/without 0.5 Nm."""
+  plt = _plt()
+  fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True, sharey=True)
+  n_l = len(TEST_LANDINGS)
+  for i, train_force in enumerate(("none", "constant")):
+    for j, test in enumerate(("none", "constant")):
+      settings, arrays = examples[("rnn", train_force, test)]
+      traj = arrays["traj"]
+      ax = axes[i, j]
+      dt = settings.control_period * 0.01
+      for k, s in enumerate(TEST_STARTS):
+        b = k * n_l + landing_index
+        active = np.concatenate([[True], traj.active[:, b]])
+        ax.plot(np.arange(len(active))[active] * dt, traj.robot_x[active, b], label=f"start {s:+.0f}")
+      ax.axhline(TEST_LANDINGS[landing_index], color="k", ls="--", lw=0.8)
+      rate = arrays["caught"].mean()
+      ax.set_title(f"trained {'with' if train_force == 'constant' else 'without'} force, tested "
+                   f"{'with' if test == 'constant' else 'without'} (grid catch {rate:.0%})", fontsize=9)
+  axes[0, 0].legend(fontsize=7)
+  for ax in axes[-1]:
+    ax.set_xlabel("time (s)")
+  for ax in axes[:, 0]:
+    ax.set_ylabel("robot x (m)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def _plot_random_force(examples, path: str) -> None:
+  """Figs. 12-14: under random force, the mean actor torque against the disturbance, RNN vs FF."""
+  plt = _plt()
+  fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+  for network, marker in (("rnn", "o"), ("ff", "x")):
+    settings, arrays = examples[(network, "random", "random")]
+    traj = arrays["traj"]
+    mask = traj.active
+    mean_torque = (traj.torque * mask).sum(0) / np.maximum(mask.sum(0), 1)
+    axes[0].scatter(arrays["torques"].ravel(), mean_torque, marker=marker,
+                    label=f"{network.upper()} (catch {arrays['caught'].mean():.0%})")
+    axes[1].scatter(arrays["torques"].ravel(), arrays["err"].ravel(), marker=marker, label=network.upper())
+  axes[0].plot([-0.5, 0.5], [0.5, -0.5], "k--", lw=0.8, label="exact cancellation")
+  axes[0].set_xlabel("external torque (Nm)")
+  axes[0].set_ylabel("mean motor torque in the trial (Nm)")
+  axes[0].legend(fontsize=8)
+  axes[1].set_xlabel("external torque (Nm)")
+  axes[1].set_ylabel("|robot - landing| at landing (m)")
+  axes[1].legend(fontsize=8)
+  fig.suptitle("trained and tested with random force U(-0.5, 0.5) Nm")
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  sub = parser.add_subparsers(dest="command", required=True)
+  p = sub.add_parser("train", help="train one config, evaluate it and write figures")
+  p.add_argument("--config", default="default", help=f"one of {', '.join(CONFIGS)}")
+  p.add_argument("--out", required=True)
+  p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+  p = sub.add_parser("evaluate", help="evaluate a checkpoint on the test grid")
+  p.add_argument("--checkpoint", required=True)
+  p.add_argument("--out", required=True)
+  p.add_argument("--force", default="none", choices=FORCE_TESTS)
+  p = sub.add_parser("reproduce", help="RNN vs FF, with and without force, several seeds; table + figures")
+  p.add_argument("--out", required=True)
+  p.add_argument("--seeds", type=int, default=3)
+  p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+  args = parser.parse_args(argv)
+  try:
+    return {"train": cmd_train, "evaluate": cmd_evaluate, "reproduce": cmd_reproduce}[args.command](args)
+  except (ValueError, FileNotFoundError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+  sys.exit(main())

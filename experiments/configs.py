@@ -1,0 +1,393 @@
+"""Named training configs and ``--set key=value`` overrides (validated before any compile).
+
+A ``RunConfig`` is a tree of frozen dataclasses: ``train`` (the static
+``TrainConfig`` of the trainer, with the world's ``env`` and the ``network``
+configs nested in it), ``hparams`` (the values that become the traced
+``HParams``), and run-level settings (seed, checkpointing, evaluation).
+
+Overrides use dotted paths into that tree, e.g.::
+
+  --set train.num_scenes=4 --set hparams.learning_rate=3e-4 --set train.network.arch=resnet18
+
+Short aliases exist for the common ones (``ALIASES``: ``lr``, ``gamma``, ``scenes``,
+``iterations``, ``heightmap``, ...). Values are parsed as Python literals and
+checked against the type of the field they replace.
+
+Names: ``smoke`` (tiny, CPU test suite), ``cpu`` (a real small run on 2 cores),
+``paper`` (= ``ours``: ResNet-50 + CAM, 224 x 224, the paper's hyper-parameters,
+a GPU batch of scenes), and the baselines/ablations of the evaluation:
+``grasping_only``, ``vpg_target``, ``git``, ``ablation_dense_no_attention``,
+``ablation_neither``.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+from typing import Any, Callable
+
+from mjx_grasp.agents import dqn
+from mjx_grasp.agents.replay import ReplayConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class HParamsConfig:
+  """Values of the traced ``dqn.HParams`` (see ``dqn.default_hparams`` for the defaults' sources).
+
+  ``reward_weights``: overrides of the world's default reward weights, as a
+  tuple of (name, value) pairs; () keeps ``env.default_reward_weights()``.
+  """
+
+  learning_rate: float = 1e-4
+  momentum: float = 0.9
+  weight_decay: float = 2e-5
+  gamma: float = 0.5
+  epsilon_start: float = 0.5
+  epsilon_end: float = 0.1
+  epsilon_decay: float = 0.9998
+  huber_delta: float = 1.0
+  target_tau: float = 0.005
+  reward_weights: tuple = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+  """One training run.
+
+  Attributes:
+    name: config name (recorded in checkpoints and summaries).
+    train: static trainer settings (``dqn.TrainConfig``).
+    hparams: traced hyper-parameter values.
+    seed: PRNG seed (paper: 1234).
+    checkpoint_every: iterations between checkpoints (a multiple of
+      ``train.iterations_per_chunk``).
+    keep_checkpoints: how many of the newest checkpoints to keep.
+    eval_iterations: actions per scene of the final greedy vs random-pixel
+      comparison in ``summary.json`` (0 skips it).
+    q_map_figures: scenes shown in the final Q-map figure (0 skips it).
+  """
+
+  name: str = "custom"
+  train: dqn.TrainConfig = dqn.TrainConfig()
+  hparams: HParamsConfig = HParamsConfig()
+  seed: int = 1234
+  checkpoint_every: int = 100
+  keep_checkpoints: int = 3
+  eval_iterations: int = 20
+  q_map_figures: int = 4
+
+
+ALIASES = {
+    "lr": "hparams.learning_rate",
+    "learning_rate": "hparams.learning_rate",
+    "gamma": "hparams.gamma",
+    "momentum": "hparams.momentum",
+    "weight_decay": "hparams.weight_decay",
+    "scenes": "train.num_scenes",
+    "batch": "train.num_scenes",
+    "iterations": "train.num_iterations",
+    "chunk": "train.iterations_per_chunk",
+    "heightmap": "train.env.heightmap.resolution",
+    "arch": "train.network.arch",
+    "replay": "train.replay.kind",
+}
+
+
+def _env_config(resolution: int, reward: str = "dense", **kw: Any) -> Any:
+  """The world's EnvConfig with the fields the named configs set (imported lazily)."""
+  from mjx_grasp.push_grasp import env as env_lib
+
+  cfg = env_lib.EnvConfig()
+  cfg = _set_path(cfg, ("heightmap", "resolution"), resolution, "train.env.heightmap.resolution")
+  cfg = _set_path(cfg, ("reward", "variant"), reward, "train.env.reward.variant")
+  for k, v in kw.items():
+    cfg = _set_path(cfg, tuple(k.split(".")), v, f"train.env.{k}")
+  return cfg
+
+
+def _paper_train(**kw: Any) -> dqn.TrainConfig:
+  from networks.q_maps import QNetConfig
+
+  base = dict(
+      env=_env_config(224),
+      network=QNetConfig(arch="resnet50", cam=True, shared_trunk=False, compute_dtype="bfloat16"),
+      num_scenes=256,
+      num_iterations=2500,
+      iterations_per_chunk=25,
+      replay=ReplayConfig(capacity=16384, kind="prioritised"),
+      replay_batch=64,
+      target_network="none",
+      phases=((0, 3), (1250, 7)),
+  )
+  base.update(kw)
+  return dqn.TrainConfig(**base)
+
+
+def smoke() -> RunConfig:
+  """Tiny: 2 scenes, tiny net, 32 x 32 heightmaps, 4 iterations (CPU test suite)."""
+  from networks.q_maps import QNetConfig
+
+  train = dqn.TrainConfig(
+      env=_env_config(32),
+      network=QNetConfig(arch="tiny", base_width=4, norm_groups=4, cam_reduction=2),
+      num_scenes=2, num_iterations=4, iterations_per_chunk=2,
+      replay=ReplayConfig(capacity=16, kind="prioritised"), replay_batch=2,
+      phases=((0, 2), (2, 3)),
+  )
+  return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=2,
+                   q_map_figures=2)
+
+
+def cpu() -> RunConfig:
+  """A small real run for 2 CPU cores (~15 min): tiny net, 64 x 64 heightmaps, a few scenes."""
+  from networks.q_maps import QNetConfig
+
+  train = dqn.TrainConfig(
+      env=_env_config(64),
+      network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
+      num_scenes=4, num_iterations=300, iterations_per_chunk=10,
+      replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
+      phases=((0, 3), (150, 7)),
+  )
+  # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
+  # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over ~300 actions).
+  hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.995)
+  return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=50, eval_iterations=20)
+
+
+def paper() -> RunConfig:
+  """The paper's method on the GPU: ResNet-50 + CAM, dense reward, 224 x 224, the paper's hyper-parameters."""
+  return RunConfig(name="paper", train=_paper_train(), checkpoint_every=250, eval_iterations=20)
+
+
+def ours() -> RunConfig:
+  return dataclasses.replace(paper(), name="ours")
+
+
+def grasping_only() -> RunConfig:
+  """Baseline: grasp Q-map only, never pushes (sparse target-grasp reward through the same env)."""
+  return dataclasses.replace(paper(), name="grasping_only", train=_paper_train(grasping_only=True))
+
+
+def vpg_target() -> RunConfig:
+  """Baseline VPG-Target: target mask, VPG's sparse reward, no attention."""
+  from networks.q_maps import QNetConfig
+
+  train = _paper_train(env=_env_config(224, reward="sparse"),
+                       network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  return dataclasses.replace(paper(), name="vpg_target", train=train)
+
+
+def git() -> RunConfig:
+  """Baseline GIT-style: dense reward, no attention, one shared trunk with two heads."""
+  from networks.q_maps import QNetConfig
+
+  train = _paper_train(network=QNetConfig(arch="resnet50", cam=False, shared_trunk=True, head="git",
+                                          compute_dtype="bfloat16"))
+  return dataclasses.replace(paper(), name="git", train=train)
+
+
+def ablation_dense_no_attention() -> RunConfig:
+  from networks.q_maps import QNetConfig
+
+  train = _paper_train(network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  return dataclasses.replace(paper(), name="ablation_dense_no_attention", train=train)
+
+
+def ablation_neither() -> RunConfig:
+  """Neither attention nor the dense reward (sparse VPG-Target reward)."""
+  from networks.q_maps import QNetConfig
+
+  train = _paper_train(env=_env_config(224, reward="sparse"),
+                       network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  return dataclasses.replace(paper(), name="ablation_neither", train=train)
+
+
+CONFIGS: dict[str, Callable[[], RunConfig]] = {
+    "smoke": smoke,
+    "cpu": cpu,
+    "paper": paper,
+    "ours": ours,
+    "grasping_only": grasping_only,
+    "vpg_target": vpg_target,
+    "git": git,
+    "ablation_dense_no_attention": ablation_dense_no_attention,
+    "ablation_neither": ablation_neither,
+}
+
+
+def _parse_value(text: str) -> Any:
+  low = text.strip().lower()
+  if low in ("true", "false"):
+    return low == "true"
+  if low in ("none", "null"):
+    return None
+  try:
+    return ast.literal_eval(text)
+  except (ValueError, SyntaxError):
+    return text  # a bare string such as resnet18
+
+
+def _coerce(old: Any, new: Any, key: str) -> Any:
+  """Checks the override's type against the field's current value."""
+  if old is None or new is None:
+    return new
+  if isinstance(old, bool):
+    if not isinstance(new, bool):
+      raise ValueError(f"--set {key}={new!r}: expected true or false")
+    return new
+  if isinstance(old, int):
+    if isinstance(new, bool) or not (isinstance(new, int) or (isinstance(new, float) and new.is_integer())):
+      raise ValueError(f"--set {key}={new!r}: expected an integer")
+    return int(new)
+  if isinstance(old, float):
+    if isinstance(new, bool) or not isinstance(new, (int, float)):
+      raise ValueError(f"--set {key}={new!r}: expected a number")
+    return float(new)
+  if isinstance(old, str):
+    return str(new)
+  if isinstance(old, tuple):
+    if not isinstance(new, (tuple, list)):
+      raise ValueError(f"--set {key}={new!r}: expected a tuple such as ((0, 3), (1250, 7))")
+    return _to_tuple(new)
+  if dataclasses.is_dataclass(old):
+    raise ValueError(f"--set {key}: is a group of settings; set one of its fields: "
+                     f"{[f.name for f in dataclasses.fields(old)]}")
+  return new
+
+
+def _to_tuple(x: Any) -> Any:
+  return tuple(_to_tuple(v) for v in x) if isinstance(x, (tuple, list)) else x
+
+
+def _set_path(node: Any, path: tuple[str, ...], value: Any, key: str) -> Any:
+  if not dataclasses.is_dataclass(node):
+    raise ValueError(f"unknown config key {key!r}: {type(node).__name__} has no fields")
+  names = [f.name for f in dataclasses.fields(node)]
+  head = path[0]
+  if head not in names:
+    raise ValueError(f"unknown config key {key!r}: {type(node).__name__} has no field {head!r}; "
+                     f"valid fields: {names}")
+  old = getattr(node, head)
+  new = _coerce(old, value, key) if len(path) == 1 else _set_path(old, path[1:], value, key)
+  try:
+    return dataclasses.replace(node, **{head: new})
+  except (ValueError, TypeError) as e:
+    raise ValueError(f"--set {key}={value!r} is invalid: {e}") from e
+
+
+def parse_overrides(items: list[str] | tuple[str, ...]) -> list[tuple[str, Any]]:
+  """'key=value' strings -> [(dotted key, parsed value)] (aliases expanded)."""
+  out = []
+  for item in items:
+    if "=" not in item:
+      raise ValueError(f"override {item!r} must look like key=value, e.g. hparams.learning_rate=3e-4")
+    key, text = item.split("=", 1)
+    key = key.strip()
+    out.append((ALIASES.get(key, key), _parse_value(text)))
+  return out
+
+
+def apply_overrides(cfg: RunConfig, overrides: list[tuple[str, Any]]) -> RunConfig:
+  for key, value in overrides:
+    cfg = _set_path(cfg, tuple(key.split(".")), value, key)
+  return cfg
+
+
+def validate(cfg: RunConfig, device_count: int | None = None) -> None:
+  """All checks that can run before compiling; errors name the offending key."""
+  import jax
+
+  from mjx_grasp.agents import replay as _replay
+
+  if device_count is None:
+    device_count = jax.device_count()
+  t = cfg.train
+  try:
+    dqn.validate_config(t, device_count)
+  except ValueError as e:
+    raise ValueError(f"train.{e}") from e
+  h = cfg.hparams
+  checks = [
+      ("learning_rate", h.learning_rate > 0, "> 0"),
+      ("momentum", 0 <= h.momentum < 1, "in [0, 1)"),
+      ("weight_decay", h.weight_decay >= 0, ">= 0"),
+      ("gamma", 0 <= h.gamma < 1, "in [0, 1)"),
+      ("epsilon_start", 0 <= h.epsilon_start <= 1, "in [0, 1]"),
+      ("epsilon_end", 0 <= h.epsilon_end <= 1, "in [0, 1]"),
+      ("epsilon_decay", 0 <= h.epsilon_decay <= 1, "in [0, 1]"),
+      ("huber_delta", h.huber_delta > 0, "> 0"),
+      ("target_tau", 0 < h.target_tau <= 1, "in (0, 1]"),
+  ]
+  for name, ok, rule in checks:
+    if not ok:
+      raise ValueError(f"hparams.{name}={getattr(h, name)!r} is invalid: it must be {rule}")
+  if not isinstance(t.replay, _replay.ReplayConfig):
+    raise ValueError("train.replay must be a ReplayConfig")
+  if cfg.checkpoint_every < 1 or cfg.checkpoint_every % t.iterations_per_chunk:
+    raise ValueError(f"checkpoint_every={cfg.checkpoint_every} must be a positive multiple of "
+                     f"train.iterations_per_chunk={t.iterations_per_chunk}")
+  if cfg.keep_checkpoints < 1:
+    raise ValueError(f"keep_checkpoints={cfg.keep_checkpoints} must be >= 1")
+  if cfg.eval_iterations < 0 or cfg.q_map_figures < 0:
+    raise ValueError("eval_iterations and q_map_figures must be >= 0")
+  if t.network is not None and t.env is not None:
+    from networks.q_maps import make_q_network
+
+    size = _heightmap_size(t.env)
+    try:
+      make_q_network(t.network, size)
+    except ValueError as e:
+      raise ValueError(f"train.env.heightmap.resolution={size} does not fit train.network: {e}") from e
+    if t.network.num_rotations != getattr(t.env, "num_rotations", t.network.num_rotations):
+      raise ValueError(f"train.network.num_rotations={t.network.num_rotations} differs from the env's "
+                       f"{t.env.num_rotations}; set both to the same value")
+
+
+def _heightmap_size(env_cfg: Any) -> int:
+  hm = getattr(env_cfg, "heightmap", None)
+  return int(hm.resolution) if hm is not None else int(env_cfg.heightmap_size)
+
+
+def get_config(name: str, overrides: list[str] | tuple[str, ...] = (), device_count: int | None = None) -> RunConfig:
+  """The named config with ``key=value`` overrides applied and validated."""
+  if name not in CONFIGS:
+    raise ValueError(f"unknown config {name!r}; use one of {sorted(CONFIGS)}")
+  cfg = apply_overrides(CONFIGS[name](), parse_overrides(overrides))
+  validate(cfg, device_count)
+  return cfg
+
+
+def make_hparams(cfg: RunConfig, env: Any) -> dqn.HParams:
+  """The traced HParams of a run: the config's values + the world's reward weights (with overrides)."""
+  weights = env.default_reward_weights()
+  for name, value in cfg.hparams.reward_weights:
+    weights = _replace_weight(weights, name, value)
+  values = {f.name: getattr(cfg.hparams, f.name) for f in dataclasses.fields(cfg.hparams) if f.name != "reward_weights"}
+  return dqn.default_hparams(weights, **values)
+
+
+def _replace_weight(weights: Any, name: str, value: float) -> Any:
+  if isinstance(weights, dict):
+    if name not in weights:
+      raise ValueError(f"hparams.reward_weights: unknown weight {name!r}; known: {sorted(weights)}")
+    return {**weights, name: value}
+  if dataclasses.is_dataclass(weights):
+    names = [f.name for f in dataclasses.fields(weights)]
+    if name not in names:
+      raise ValueError(f"hparams.reward_weights: unknown weight {name!r}; known: {names}")
+    return dataclasses.replace(weights, **{name: value})
+  if hasattr(weights, "replace") and hasattr(weights, name):
+    return weights.replace(**{name: value})
+  raise ValueError(f"hparams.reward_weights: cannot override {name!r} on {type(weights).__name__}")
+
+
+def to_dict(cfg: Any) -> Any:
+  """JSON-friendly nested dict of a config tree."""
+  if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+    return {"_type": type(cfg).__name__, **{f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}}
+  if isinstance(cfg, (tuple, list)):
+    return [to_dict(v) for v in cfg]
+  if isinstance(cfg, (int, float, str, bool)) or cfg is None:
+    return cfg
+  return repr(cfg)

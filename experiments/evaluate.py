@@ -1,0 +1,204 @@
+"""Evaluate a trained push-grasp policy on scenario files.
+
+``python -m experiments.evaluate --checkpoint RUN_DIR --scenarios DIR --trials N --out FILE.json [--max-actions M]``
+
+RUN_DIR is a training run folder (``experiments.train --out``): its
+``config.json`` rebuilds the world and the networks, its newest checkpoint gives
+the parameters. DIR holds native ``*.json`` scenes and/or VPG / GIT ``*.txt``
+test cases. Every trial of every scenario runs in one jitted batch with a
+greedy policy. Writes FILE.json (``{"overall", "scenarios", "checkpoint",
+"device", ...}``), a markdown table FILE.md and a bar chart FILE.png beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from experiments import configs as configs_lib
+from experiments.common import device_info, write_json_atomic
+
+CHECKPOINTS = "checkpoints"
+
+
+def _from_dict(template: Any, data: Any) -> Any:
+  """Rebuilds a frozen-dataclass config tree from ``configs.to_dict`` output."""
+  if dataclasses.is_dataclass(template) and isinstance(data, dict):
+    kwargs = {}
+    for f in dataclasses.fields(template):
+      if f.name in data:
+        kwargs[f.name] = _from_dict(getattr(template, f.name), data[f.name])
+    return dataclasses.replace(template, **kwargs)
+  if isinstance(template, tuple) or isinstance(data, list):
+    items = list(data) if isinstance(data, (list, tuple)) else [data]
+    inner = template[0] if isinstance(template, tuple) and template else None
+    return tuple(_from_dict(inner, v) if inner is not None else _listify(v)
+                 for v in items)
+  return data
+
+
+def _listify(v: Any) -> Any:
+  return tuple(_listify(x) for x in v) if isinstance(v, list) else v
+
+
+def load_run_config(run_dir: str) -> configs_lib.RunConfig:
+  """The ``RunConfig`` a run folder was trained with."""
+  path = os.path.join(run_dir, "config.json")
+  if not os.path.exists(path):
+    raise FileNotFoundError(
+        f"{path} not found: --checkpoint must be a training run folder "
+        "(the --out of experiments.train), which holds config.json and checkpoints/")
+  with open(path) as f:
+    data = json.load(f)
+  name = data.get("name", "custom")
+  template = configs_lib.CONFIGS[name]() if name in configs_lib.CONFIGS else configs_lib.RunConfig()
+  return _from_dict(template, data)
+
+
+def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:
+  """(network variables, iteration) of a run's newest (or given) checkpoint."""
+  from mjx_grasp import checkpoint as ckpt
+
+  state, meta = ckpt.restore_checkpoint(os.path.join(run_dir, CHECKPOINTS), step=step)
+  variables = {"params": state["params"], **(state.get("net_state") or {})}
+  return variables, int(meta.get("step", meta.get("iteration", -1)))
+
+
+def evaluate_run(run_dir: str, scenario_dir: str, trials: int, max_actions: int = 20,
+                 seed: int = 0, step: int | None = None, log=print) -> dict:
+  """Evaluates a run folder on a scenario folder; returns the result dict."""
+  import jax
+
+  from mjx_grasp.agents import evaluate as eval_lib
+  from mjx_grasp.push_grasp import env as env_lib
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+  from networks.q_maps import make_q_network
+
+  if trials < 1:
+    raise ValueError(f"--trials must be >= 1, got {trials}")
+  cfg = load_run_config(run_dir)
+  scenarios = scen_lib.load_scenarios(scenario_dir)
+  env_cfg: env_lib.EnvConfig = cfg.train.env
+  size = env_cfg.scene.workspace_size
+  for s in scenarios:
+    if abs(s.workspace_size - size) > 1e-9:
+      raise ValueError(
+          f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
+          f"was trained on {size} m; use scenarios of the run's workspace")
+  pool = scen_lib.pool_for_scenarios(scenarios)
+  env_cfg = dataclasses.replace(
+      env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
+      num_objects=min(env_cfg.num_objects, len(pool)),
+      max_actions=max(env_cfg.max_actions, max_actions))
+  env = env_lib.PushGraspEnv(env_cfg)
+  network = make_q_network(cfg.train.network, env.heightmap_size)
+  variables, iteration = load_policy(run_dir, step)
+  ecfg = eval_lib.EvalConfig(max_actions=max_actions,
+                             grasping_only=bool(cfg.train.grasping_only))
+  slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
+  evaluate = jax.jit(eval_lib.make_scenario_evaluator(env, network.apply, ecfg),
+                     static_argnums=(7,))
+  log(f"[evaluate] {len(scenarios)} scenarios x {trials} trials, up to {max_actions} "
+      f"actions, checkpoint iteration {iteration}")
+  t0 = time.time()
+  results = evaluate(variables, jax.random.PRNGKey(seed), *slots, trials)
+  results = jax.device_get(results)
+  wall = time.time() - t0
+  per_scenario = {}
+  for i, s in enumerate(scenarios):
+    per_scenario[s.name] = eval_lib.summarise({k: v[i] for k, v in results.items()}, ecfg)
+  overall = eval_lib.summarise(results, ecfg)
+  out = {
+      "overall": overall,
+      "scenarios": per_scenario,
+      "checkpoint": os.path.abspath(run_dir),
+      "iteration": iteration,
+      "config": cfg.name,
+      "scenario_dir": os.path.abspath(scenario_dir),
+      "max_actions": max_actions,
+      "wall_time_s": wall,
+      "device": device_info(),
+  }
+  return out
+
+
+def markdown_table(result: dict) -> str:
+  lines = [f"Checkpoint `{result['checkpoint']}` (config `{result['config']}`, iteration "
+           f"{result['iteration']}), {result['device']['name']}, up to {result['max_actions']} actions.",
+           "", "| scenario | trials | success % | mean actions (successes) | success <= 5 actions % "
+           "| grasp success % | pushes / trial |", "|---|---|---|---|---|---|---|"]
+
+  def row(name, r):
+    fmt = lambda v, pct=False: "-" if v is None else (f"{100 * v:.1f}" if pct else f"{v:.2f}")  # noqa: E731
+    within = next(v for k, v in r.items() if k.startswith("success_within_"))
+    mean = fmt(r["mean_actions"]) + ("" if r["std_actions"] is None else f" +- {r['std_actions']:.2f}")
+    return (f"| {name} | {r['trials']} | {fmt(r['success_rate'], True)} | {mean} | {fmt(within, True)} "
+            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} |")
+
+  for name, r in result["scenarios"].items():
+    lines.append(row(name, r))
+  lines.append(row("**overall**", result["overall"]))
+  return "\n".join(lines) + "\n"
+
+
+def bar_chart(result: dict, path: str) -> None:
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  names = list(result["scenarios"])
+  success = [100 * result["scenarios"][n]["success_rate"] for n in names]
+  actions = [result["scenarios"][n]["mean_actions"] or 0.0 for n in names]
+  fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+  axes[0].bar(range(len(names)), success, color="tab:blue")
+  axes[0].set_ylabel("target grasp success (%)")
+  axes[0].set_ylim(0, 100)
+  axes[1].bar(range(len(names)), actions, color="tab:orange")
+  axes[1].set_ylabel("mean actions (successful trials)")
+  for ax in axes:
+    ax.set_xticks(range(len(names)))
+    ax.set_xticklabels(names, rotation=45, ha="right", fontsize=8)
+  fig.suptitle(f"{result['config']} on {os.path.basename(result['scenario_dir'])} "
+               f"({result['overall']['trials']} trials)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--checkpoint", required=True, help="training run folder")
+  parser.add_argument("--scenarios", required=True, help="folder of *.json / *.txt scenarios")
+  parser.add_argument("--trials", type=int, default=20)
+  parser.add_argument("--max-actions", type=int, default=20)
+  parser.add_argument("--seed", type=int, default=0)
+  parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: newest)")
+  parser.add_argument("--out", required=True, help="result JSON path")
+  args = parser.parse_args(argv)
+  try:
+    result = evaluate_run(args.checkpoint, args.scenarios, args.trials, args.max_actions,
+                          args.seed, args.step)
+  except (FileNotFoundError, ValueError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  write_json_atomic(args.out, result)
+  stem = os.path.splitext(args.out)[0]
+  with open(stem + ".md", "w") as f:
+    f.write(markdown_table(result))
+  bar_chart(result, stem + ".png")
+  o = result["overall"]
+  print(f"[evaluate] success {100 * o['success_rate']:.1f} % over {o['trials']} trials, mean actions "
+        f"{o['mean_actions']}, wall {result['wall_time_s']:.1f} s -> {args.out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

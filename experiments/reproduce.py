@@ -1,0 +1,302 @@
+"""Reproduce the paper's evaluation: baselines, ablations, tables and figures.
+
+``python -m experiments.reproduce --out DIR [--preset paper|cpu|smoke] [--methods ...] [--seeds 3] [--trials 20]``
+
+For every method (a named trainer config, see ``METHODS``) all seeds train in
+ONE vmapped, compiled call; the trained parameters of every seed are then
+evaluated greedily on each scenario set (hard, easy, and random generator
+scenes) in one jitted batch per seed. Writes into DIR:
+
+* ``results.json``: every number below, per method and seed, with the device;
+* ``tables.md``: the paper's Table 2 (target-grasp success per hard scenario),
+  Table 3 (mean actions per hard scenario), Table 4 (ablation), a Table 5-like
+  training table, and overall results per scenario set, as mean +- std over
+  seeds, with what each column means;
+* ``training_curves.png``: the training curves of all methods (the paper's
+  Fig. 5).
+
+``--preset`` scales every method down alike (``cpu``: the ``cpu`` config's
+small network, 64 x 64 heightmaps and few iterations; ``smoke``: a few
+iterations of a tiny net, for tests) so that the comparison stays fair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from experiments import configs as configs_lib
+from experiments.common import device_info, write_json_atomic
+
+# Method -> (base config name, what it is). The paper's Table 2 compares the
+# first four; Table 4 ablates attention and the dense reward.
+METHODS = {
+    "grasping_only": ("grasping_only", "Grasping-only: grasp Q map only, never pushes"),
+    "vpg_target": ("vpg_target", "VPG-Target: target mask, VPG's sparse reward, no attention"),
+    "git": ("git", "GIT-style: dense reward, no attention, one shared trunk"),
+    "ours": ("ours", "Ours (paper): attention (CAM) + dense reward, two networks"),
+    "ablation_dense_no_attention": ("ablation_dense_no_attention", "dense reward without attention"),
+    "ablation_neither": ("ablation_neither", "neither attention nor dense reward"),
+}
+TABLE2_METHODS = ("grasping_only", "vpg_target", "git", "ours")
+ABLATION_METHODS = ("ours", "ablation_dense_no_attention", "ablation_neither")
+
+# What a preset keeps from its base config: network size, heightmap, batch and
+# schedule. The method-defining fields (reward variant, cam, shared trunk, head,
+# grasping_only) come from the method's own config.
+METHOD_FIELDS_NETWORK = ("cam", "shared_trunk", "head")
+
+
+def method_config(method: str, preset: str, overrides: list[str]) -> configs_lib.RunConfig:
+  """The method's config at the preset's scale."""
+  if method not in METHODS:
+    raise ValueError(f"unknown method {method!r}; use one of {list(METHODS)}")
+  cfg = configs_lib.get_config(METHODS[method][0])
+  if preset != "paper":
+    base = configs_lib.get_config(preset)
+    net = dataclasses.replace(base.train.network, **{f: getattr(cfg.train.network, f)
+                                                     for f in METHOD_FIELDS_NETWORK})
+    env = dataclasses.replace(base.train.env, reward=dataclasses.replace(
+        base.train.env.reward, variant=cfg.train.env.reward.variant))
+    train = dataclasses.replace(base.train, network=net, env=env,
+                                grasping_only=cfg.train.grasping_only)
+    cfg = dataclasses.replace(base, name=cfg.name, train=train)
+  cfg = configs_lib.apply_overrides(cfg, configs_lib.parse_overrides(overrides))
+  configs_lib.validate(cfg)
+  return cfg
+
+
+def _random_scenarios(env_cfg: Any, count: int, num_objects: int, seed: int):
+  """Random generator scenes, settled by physics, as slot arrays (S, ...)."""
+  import jax
+
+  from mjx_grasp.push_grasp import env as env_lib
+
+  env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, num_objects=num_objects))
+  states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
+      jax.random.split(jax.random.PRNGKey(seed), count), num_objects)
+  from mjx_grasp.push_grasp import scene as scene_lib
+
+  pos, quat = jax.vmap(lambda d: scene_lib.object_poses(env.layout, d))(states.data)
+  return tuple(np.asarray(x) for x in (pos, quat, states.slot_rgb, states.active, states.target_slot))
+
+
+def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_sets: dict,
+               trials: int, max_actions: int, log=print) -> dict:
+  """Trains ``seeds`` seeds of one method in one vmapped call and evaluates each."""
+  import jax
+  import jax.numpy as jnp
+
+  from mjx_grasp.agents import dqn
+  from mjx_grasp.agents import evaluate as eval_lib
+  from mjx_grasp.push_grasp import env as env_lib
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+
+  trainer = dqn.make_train(cfg.train)
+  hp = configs_lib.make_hparams(cfg, trainer.env)
+  hparams = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * seeds), hp)
+  rngs = jnp.stack([jax.random.PRNGKey(cfg.seed + s) for s in range(seeds)])
+  t0 = time.time()
+  states, metrics = jax.jit(jax.vmap(trainer.train))(rngs, hparams)
+  metrics = jax.device_get(metrics)
+  train_wall = time.time() - t0
+  log(f"[reproduce] {method}: trained {seeds} seeds x {cfg.train.num_iterations} iterations x "
+      f"{cfg.train.num_scenes} scenes in {train_wall:.1f} s (incl. compile)")
+
+  ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(cfg.train.grasping_only))
+  evaluation = {}
+  for set_name, spec in scenario_sets.items():
+    if spec["kind"] == "files":
+      pool = scen_lib.pool_for_scenarios(spec["scenarios"])
+      slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in spec["scenarios"]])
+      names = [s.name for s in spec["scenarios"]]
+      env_cfg = dataclasses.replace(cfg.train.env, scene=dataclasses.replace(cfg.train.env.scene, object_pool=pool),
+                                    num_objects=min(cfg.train.env.num_objects, len(pool)))
+    else:
+      env_cfg = cfg.train.env
+      slots = _random_scenarios(env_cfg, spec["count"], spec["num_objects"], spec["seed"])
+      names = [f"random_{i:02d}" for i in range(spec["count"])]
+    env_cfg = dataclasses.replace(env_cfg, max_actions=max(env_cfg.max_actions, max_actions))
+    env = env_lib.PushGraspEnv(env_cfg)
+    evaluator = jax.jit(eval_lib.make_scenario_evaluator(env, trainer.network.apply, ecfg), static_argnums=(7,))
+    per_seed = []
+    t1 = time.time()
+    for s in range(seeds):
+      variables = {"params": jax.tree.map(lambda x: x[s], states.params),
+                   **jax.tree.map(lambda x: x[s], states.net_state)}
+      res = jax.device_get(evaluator(variables, jax.random.PRNGKey(1000 + s), *slots, trials))
+      per_seed.append({
+          "overall": eval_lib.summarise(res, ecfg),
+          "scenarios": {n: eval_lib.summarise({k: v[i] for k, v in res.items()}, ecfg) for i, n in enumerate(names)},
+      })
+    evaluation[set_name] = per_seed
+    o = [p["overall"]["success_rate"] for p in per_seed]
+    log(f"[reproduce] {method} on {set_name}: success {100 * np.mean(o):.1f} +- {100 * np.std(o):.1f} % "
+        f"({time.time() - t1:.1f} s)")
+
+  grasps = np.asarray(metrics["num_grasps"])  # (seeds, T) grasps per iteration over the scene batch
+  target = np.asarray(metrics["target_success"]) * grasps
+  training = {
+      "train_wall_s": train_wall,
+      "curves": {k: np.asarray(metrics[k]).tolist() for k in ("target_success", "grasp_success", "loss")
+                 if k in metrics},
+      "target_grasps_total": np.sum(target, axis=1).tolist(),
+      "iteration_to_80pct": [_iteration_to_fraction(np.asarray(metrics["target_success"][s]), 0.8)
+                             for s in range(seeds)],
+  }
+  return {"config": configs_lib.to_dict(cfg), "description": METHODS[method][1], "seeds": seeds,
+          "training": training, "evaluation": evaluation}
+
+
+def _iteration_to_fraction(curve: np.ndarray, fraction: float, window: int = 50) -> int:
+  """First iteration whose moving average reaches ``fraction`` of the final average."""
+  w = max(1, min(window, len(curve) // 5))
+  smooth = np.convolve(np.nan_to_num(curve), np.ones(w) / w, mode="valid")
+  final = smooth[-1]
+  if final <= 0:
+    return int(len(curve))
+  return int(np.argmax(smooth >= fraction * final) + w - 1)
+
+
+def _mean_std(values: list[float | None], pct: bool = False) -> str:
+  vals = [v for v in values if v is not None]
+  if not vals:
+    return "-"
+  scale = 100.0 if pct else 1.0
+  return f"{scale * np.mean(vals):.1f} +- {scale * np.std(vals):.1f}" if pct else \
+      f"{np.mean(vals):.2f} +- {np.std(vals):.2f}"
+
+
+def write_tables(results: dict, path: str) -> str:
+  methods = results["methods"]
+  lines = [f"# Reproduction ({results['preset']} preset, {results['seeds']} seeds, {results['trials']} trials "
+           f"per scenario, up to {results['max_actions']} actions) on {results['device']['name']}", "",
+           "Cells are mean +- std over seeds. Success = the target was grasped within the action limit; "
+           "mean actions counts the actions of successful trials only (the paper's measure).", ""]
+  hard = "hard"
+  if all(hard in m["evaluation"] for m in methods.values()):
+    names = list(next(iter(methods.values()))["evaluation"][hard][0]["scenarios"])
+    present = [m for m in TABLE2_METHODS if m in methods]
+    for title, key, pct in (("Table 2: target-grasp success (%) on the hard scenarios", "success_rate", True),
+                            ("Table 3: mean number of actions (successful trials) on the hard scenarios",
+                             "mean_actions", False)):
+      lines += [f"## {title}", "", "| scenario | " + " | ".join(present) + " |",
+                "|---|" + "---|" * len(present)]
+      for n in names + ["overall"]:
+        cells = []
+        for m in present:
+          seeds = methods[m]["evaluation"][hard]
+          vals = [(s["overall"] if n == "overall" else s["scenarios"][n])[key] for s in seeds]
+          cells.append(_mean_std(vals, pct))
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+      lines.append("")
+  present = [m for m in ABLATION_METHODS if m in methods]
+  if present:
+    lines += ["## Table 4: ablation on the hard scenarios", "",
+              "| variant | attention | dense reward | success % | mean actions |", "|---|---|---|---|---|"]
+    for m in present:
+      cfg = methods[m]["config"]["train"]
+      seeds = methods[m]["evaluation"].get(hard, [])
+      lines.append(f"| {m} | {cfg['network']['cam']} | {cfg['env']['reward']['variant'] == 'dense'} | "
+                   f"{_mean_std([s['overall']['success_rate'] for s in seeds], True)} | "
+                   f"{_mean_std([s['overall']['mean_actions'] for s in seeds])} |")
+    lines.append("")
+  lines += ["## Table 5-like: training", "",
+            "Target grasps = successful target grasps summed over all training actions of all scenes; "
+            "iteration to 80 % = first iteration whose moving-average target success reaches 80 % of its final "
+            "value (the paper's Table 5 is one of these two; its OCR does not say which).", "",
+            "| method | target grasps in training | iteration to 80 % | train wall time (s) |", "|---|---|---|---|"]
+  for m, r in methods.items():
+    t = r["training"]
+    lines.append(f"| {m} | {_mean_std(t['target_grasps_total'])} | {_mean_std(t['iteration_to_80pct'])} | "
+                 f"{t['train_wall_s']:.0f} |")
+  lines += ["", "## Overall per scenario set", "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
+            "|---|" + "---|" * len(results["scenario_sets"])]
+  for m, r in methods.items():
+    cells = [_mean_std([s["overall"]["success_rate"] for s in r["evaluation"][k]], True)
+             for k in results["scenario_sets"]]
+    lines.append(f"| {m} | " + " | ".join(cells) + " |")
+  text = "\n".join(lines) + "\n"
+  with open(path, "w") as f:
+    f.write(text)
+  return text
+
+
+def plot_curves(results: dict, path: str) -> None:
+  import matplotlib
+
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  fig, ax = plt.subplots(figsize=(7, 4))
+  for m, r in results["methods"].items():
+    curves = np.asarray(r["training"]["curves"]["target_success"], float)  # (seeds, T)
+    w = max(1, min(50, curves.shape[1] // 5))
+    smooth = np.stack([np.convolve(np.nan_to_num(c), np.ones(w) / w, mode="valid") for c in curves])
+    x = np.arange(smooth.shape[1]) + w - 1
+    mean, std = smooth.mean(0), smooth.std(0)
+    ax.plot(x, mean, label=m)
+    ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+  ax.set_xlabel("training iteration (actions per scene)")
+  ax.set_ylabel("target grasp success (moving average)")
+  ax.set_ylim(0, 1)
+  ax.legend(fontsize=8)
+  ax.set_title("Training curves (mean +- std over seeds)")
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--out", required=True)
+  parser.add_argument("--preset", default="paper", choices=("paper", "cpu", "smoke"))
+  parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+  parser.add_argument("--seeds", type=int, default=3)
+  parser.add_argument("--trials", type=int, default=20)
+  parser.add_argument("--max-actions", type=int, default=20)
+  parser.add_argument("--random-scenes", type=int, default=8, help="random generator scenes (0: none)")
+  parser.add_argument("--scenarios", default=os.path.join(os.path.dirname(__file__), "scenarios"))
+  parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="override applied to every method's config")
+  args = parser.parse_args(argv)
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+
+  try:
+    if args.seeds < 1 or args.trials < 1:
+      raise ValueError("--seeds and --trials must be >= 1")
+    cfgs = {m: method_config(m, args.preset, args.overrides) for m in args.methods}  # validate all first
+    sets = {}
+    for name in ("hard", "easy"):
+      d = os.path.join(args.scenarios, name)
+      if os.path.isdir(d):
+        sets[name] = {"kind": "files", "scenarios": scen_lib.load_scenarios(d)}
+    if args.random_scenes:
+      sets["random"] = {"kind": "random", "count": args.random_scenes, "seed": 4321,
+                        "num_objects": next(iter(cfgs.values())).train.phases[-1][1]}
+  except (ValueError, FileNotFoundError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  results = {"preset": args.preset, "seeds": args.seeds, "trials": args.trials, "max_actions": args.max_actions,
+             "scenario_sets": list(sets), "device": device_info(), "methods": {}}
+  os.makedirs(args.out, exist_ok=True)
+  t0 = time.time()
+  for m, cfg in cfgs.items():
+    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions)
+    results["wall_s"] = time.time() - t0
+    write_json_atomic(os.path.join(args.out, "results.json"), results)  # partial results survive a kill
+  print(write_tables(results, os.path.join(args.out, "tables.md")))
+  plot_curves(results, os.path.join(args.out, "training_curves.png"))
+  print(f"[reproduce] done in {time.time() - t0:.0f} s -> {args.out}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,224 @@
+"""Train the push-grasp DQN: ``python -m experiments.train --config NAME --out DIR [--set key=value ...]``.
+
+Re-running the same command resumes from the newest checkpoint in ``DIR/checkpoints``.
+The run folder gets ``config.json``, ``metrics.jsonl`` (one line per iteration),
+checkpoints, learning-curve and Q-map figures, and ``summary.json`` (final
+greedy grasp success next to a random-pixel policy's, both measured on the same
+fresh scenes). A non-finite loss or a physics blow-up stops the run with the
+iteration and the offending scene saved to ``DIR/failure_scene.npz``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from experiments import configs as configs_lib
+from experiments.common import device_info, write_json_atomic
+
+CHECKPOINTS = "checkpoints"
+METRICS = "metrics.jsonl"
+
+
+class TrainingFailure(RuntimeError):
+  """Raised when the loop saw a non-finite loss or a physics blow-up."""
+
+
+def _truncate_metrics(path: str, iteration: int) -> None:
+  """Drops metric lines of iterations >= ``iteration`` (written after the checkpoint we resume from)."""
+  if not os.path.exists(path):
+    return
+  keep = []
+  with open(path) as f:
+    for line in f:
+      line = line.strip()
+      if not line:
+        continue
+      try:
+        row = json.loads(line)
+      except json.JSONDecodeError:
+        break  # a half-written last line of a killed run
+      if row.get("iteration", iteration) < iteration:
+        keep.append(line)
+  tmp = path + ".tmp"
+  with open(tmp, "w") as f:
+    f.write("".join(k + "\n" for k in keep))
+  os.replace(tmp, path)
+
+
+def _load_metrics(path: str) -> list[dict]:
+  rows = []
+  if os.path.exists(path):
+    with open(path) as f:
+      rows = [json.loads(line) for line in f if line.strip()]
+  return rows
+
+
+def _format_eta(seconds: float) -> str:
+  seconds = int(max(seconds, 0))
+  return f"{seconds // 3600:d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
+
+
+def run(
+    cfg: configs_lib.RunConfig,
+    out: str,
+    env: Any = None,
+    network: Any = None,
+    log: Callable[[str], None] = print,
+    on_chunk: Callable[[int], None] | None = None,
+) -> dict:
+  """Trains (or resumes) ``cfg`` into the run folder ``out``; returns the summary dict.
+
+  Args:
+    cfg: a validated ``RunConfig``.
+    out: run folder (created; resumed from if it holds checkpoints).
+    env, network: optional world / Q-network objects (default: built from cfg).
+    log: where progress lines go.
+    on_chunk: called with the iteration after every chunk (after its checkpoint).
+  """
+  import jax
+
+  from mjx_grasp import checkpoint as ckpt
+  from mjx_grasp.agents import dqn
+
+  os.makedirs(out, exist_ok=True)
+  config_path = os.path.join(out, "config.json")
+  config_dict = configs_lib.to_dict(cfg)
+  ckpt_dir = os.path.join(out, CHECKPOINTS)
+  resume_step = ckpt.latest_checkpoint_step(ckpt_dir)
+  if resume_step is not None and os.path.exists(config_path):
+    with open(config_path) as f:
+      stored = json.load(f)
+    if stored != json.loads(json.dumps(config_dict)):
+      raise ValueError(f"{out} holds a run of a different config; use another --out or the same config/overrides")
+  write_json_atomic(config_path, config_dict)
+
+  trainer = dqn.make_train(cfg.train, env, network)
+  hparams = configs_lib.make_hparams(cfg, trainer.env)
+  t_compile = time.time()
+  state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
+  metrics_path = os.path.join(out, METRICS)
+  if resume_step is not None:
+    state, _ = ckpt.restore_checkpoint(ckpt_dir, target=state, step=resume_step)
+    _truncate_metrics(metrics_path, int(state.iteration))
+    log(f"[train] resumed {cfg.name} from {ckpt_dir} at iteration {int(state.iteration)}")
+  elif os.path.exists(metrics_path):
+    os.remove(metrics_path)  # a run killed before its first checkpoint starts over
+
+  total = cfg.train.num_iterations
+  scenes = cfg.train.num_scenes
+  start_iteration = int(state.iteration)
+  t_start = time.time()
+  first_chunk_s = None
+  with open(metrics_path, "a") as mf:
+    while int(state.iteration) < total:
+      t0 = time.time()
+      state, metrics = trainer.run_chunk(state, hparams)
+      metrics = jax.device_get(metrics)
+      iteration = int(state.iteration)
+      dt = time.time() - t0
+      if first_chunk_s is None:
+        first_chunk_s = dt  # includes the compile
+      n = cfg.train.iterations_per_chunk
+      for i in range(n):
+        row = {"iteration": iteration - n + i, **{k: float(np.asarray(v)[i]) for k, v in metrics.items()}}
+        mf.write(json.dumps(row) + "\n")
+      mf.flush()
+      failure = jax.device_get(state.failure)
+      if bool(failure.failed):
+        path = os.path.join(out, "failure_scene.npz")
+        np.savez(path, **dqn.scene_snapshot(failure))
+        reason = dqn.FAILURE_REASONS.get(int(failure.reason), "unknown")
+        raise TrainingFailure(
+            f"training stopped: {reason} at iteration {int(failure.iteration)}, scene {int(failure.scene)} "
+            f"(-1 = a replayed sample); the scene state and action are saved in {path}"
+        )
+      # Rate of this chunk (the first one includes the compile, so it reads low).
+      rate = n * scenes / max(dt, 1e-9)
+      eta = (total - iteration) * scenes / max(rate, 1e-9)
+      mean = {k: float(np.mean(v)) for k, v in metrics.items()}
+      log(
+          f"[train] it {iteration}/{total}  {rate:.1f} actions/s  ETA {_format_eta(eta)}  "
+          f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
+          f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
+      )
+      if iteration % cfg.checkpoint_every == 0 or iteration == total:
+        ckpt.save_checkpoint(ckpt_dir, iteration, state,
+                             {"config": cfg.name, "iteration": iteration}, keep=cfg.keep_checkpoints)
+      if on_chunk is not None:
+        on_chunk(iteration)
+  wall = time.time() - t_start
+
+  summary: dict[str, Any] = {
+      "config": cfg.name,
+      "iterations": total,
+      "scenes": scenes,
+      "actions": total * scenes,
+      "wall_s_this_process": wall,
+      "first_chunk_s_incl_compile": first_chunk_s,
+      "setup_s": t_start - t_compile,
+      "device": device_info(),
+  }
+  rows = _load_metrics(metrics_path)
+  if rows:
+    tail = rows[-max(1, len(rows) // 10):]
+    summary["train_last10pct"] = {
+        k: float(np.mean([r[k] for r in tail])) for k in ("grasp_success", "target_success", "push_ratio", "loss")
+    }
+  if cfg.eval_iterations > 0:
+    rng = jax.random.PRNGKey(cfg.seed + 1)
+    for policy in ("greedy", "random_grasp"):
+      res = jax.device_get(trainer.evaluate(state, hparams, rng, cfg.eval_iterations, policy))
+      grasps = float(np.sum(res["grasps"]))
+      summary[f"eval_{policy}"] = {
+          "grasps": grasps,
+          "grasp_success": float(np.sum(res["grasp_successes"]) / max(grasps, 1.0)),
+          "target_success_per_grasp": float(np.sum(res["target_successes"]) / max(grasps, 1.0)),
+          "push_ratio": float(np.sum(res["pushes"]) / (cfg.eval_iterations * scenes)),
+          "actions": cfg.eval_iterations * scenes,
+      }
+    summary["grasp_success_vs_random"] = (
+        summary["eval_greedy"]["grasp_success"] - summary["eval_random_grasp"]["grasp_success"]
+    )
+  try:
+    from experiments import plots
+
+    figures = [plots.learning_curves(rows, os.path.join(out, "learning_curves.png"), title=cfg.name)]
+    if cfg.q_map_figures > 0:
+      figures.append(plots.q_maps(trainer, state, os.path.join(out, "q_maps.png"), cfg.q_map_figures))
+    summary["figures"] = figures
+  except ImportError as e:  # matplotlib missing: the run itself is still complete
+    summary["figures_error"] = str(e)
+  write_json_atomic(os.path.join(out, "summary.json"), summary)
+  log(f"[train] done: {json.dumps({k: v for k, v in summary.items() if k.startswith('eval') or k == 'grasp_success_vs_random'})}")
+  return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--config", required=True, choices=sorted(configs_lib.CONFIGS))
+  parser.add_argument("--out", required=True, help="run folder (resumed if it holds checkpoints)")
+  parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a config field (dotted path or alias), repeatable")
+  args = parser.parse_args(argv)
+  try:
+    cfg = configs_lib.get_config(args.config, args.overrides)
+  except ValueError as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  try:
+    run(cfg, args.out)
+  except TrainingFailure as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 3
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

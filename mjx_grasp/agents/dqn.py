@@ -1,0 +1,645 @@
+"""One compiled DQN trainer for target-oriented push-grasping (VPG-style).
+
+Everything of an iteration runs inside one ``lax.scan`` for a batch of B scenes:
+
+  act on heightmaps s_t (epsilon-greedy over primitive, rotation, pixel)
+  -> env.step by physics (vmapped) -> reward r_t, s_t+1, done
+  -> auto-reset: ``where(done, reset_state, stepped_state)`` per scene
+  -> Q maps of both nets, all rotations, on the next acting heightmaps
+     (these give the next action AND max_a Q(s_t+1, a) for the new targets)
+  -> store (s_t, a_t, r_t, s_t+1, done) in the device-resident replay
+  -> one SGD step of the Huber loss on the executed pixel of the B new
+     transitions plus ``replay_batch`` sampled ones (targets recomputed with the
+     current/target network on their s_t+1).
+
+Choices (documented because they differ between references):
+
+* Target ``y = r + gamma * max Q(s')`` with the max over both maps and all
+  rotations; ``y = r`` when the env says ``done`` (terminal: no bootstrap).
+* Only the executed pixel/rotation gets gradient; a grasp also trains rotation
+  ``k + R/2`` with the same label (a parallel-jaw grasp is symmetric, as VPG).
+* Random actions are uniform over primitive, rotation and pixel (VPG draws a
+  random primitive but keeps the greedy pixel; uniform pixels explore more).
+* Actions for s_t+1 are chosen with the parameters before this iteration's
+  update (as VPG, which forwards the new state and then trains on the last one).
+* Epsilon ``max(eps_start * eps_decay^t, eps_end)``, t = actions per scene.
+
+The scene batch is sharded over all local devices (1-D mesh, axis "scenes");
+parameters are replicated. Hyper-parameters that are values (lr, gamma, ...)
+are a pytree (``HParams``), so ``jax.vmap(trainer.train)`` over seeds and
+hyper-parameters is one compiled call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from mjx_grasp.agents import replay as replay_lib
+
+TARGET_NETWORK_KINDS = ("none", "polyak", "periodic")
+SCENE_AXIS = "scenes"
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  """Static settings of a training run (shapes, loop counts, switches).
+
+  Attributes:
+    env: the world's ``EnvConfig`` (frozen; heightmap size, reward variant ...).
+    network: the Q-networks' ``QNetConfig`` (frozen).
+    num_scenes: B, scenes simulated in parallel (sharded over devices).
+    num_iterations: iterations (= actions per scene) of the whole run.
+    iterations_per_chunk: iterations per compiled ``run_chunk`` call; Python logs
+      and checkpoints between chunks.
+    replay: replay buffer settings (capacity, uniform / prioritised).
+    replay_batch: transitions sampled from the replay per update, in addition
+      to the B new ones.
+    target_network: ``"none"`` (bootstrap with the online net), ``"polyak"``
+      (target <- (1 - tau) target + tau online, every iteration) or
+      ``"periodic"`` (copy every ``target_update_period`` iterations).
+    target_update_period: period of the ``"periodic"`` copy.
+    phases: ((first_iteration, num_objects), ...) for new scenes; the paper
+      trains with 3 objects, then 7.
+    grasping_only: never push (the Grasping-only baseline).
+    symmetric_grasp_label: also train grasp rotation k + R/2 (VPG).
+  """
+
+  env: Any = None
+  network: Any = None
+  num_scenes: int = 2
+  num_iterations: int = 2500
+  iterations_per_chunk: int = 25
+  replay: replay_lib.ReplayConfig = replay_lib.ReplayConfig()
+  replay_batch: int = 2
+  target_network: str = "none"
+  target_update_period: int = 100
+  phases: tuple[tuple[int, int], ...] = ((0, 3), (1250, 7))
+  grasping_only: bool = False
+  symmetric_grasp_label: bool = True
+
+  @property
+  def num_chunks(self) -> int:
+    return self.num_iterations // self.iterations_per_chunk
+
+
+def validate_config(config: TrainConfig, device_count: int | None = None) -> None:
+  """Raises ValueError naming the field of an impossible ``TrainConfig`` (before any compile)."""
+  if device_count is None:
+    device_count = jax.device_count()
+  for name in ("num_scenes", "num_iterations", "iterations_per_chunk", "target_update_period"):
+    value = getattr(config, name)
+    if not isinstance(value, (int, np.integer)) or value < 1:
+      raise ValueError(f"{name} must be a positive int, got {value!r}")
+  if config.replay_batch < 0:
+    raise ValueError(f"replay_batch must be >= 0, got {config.replay_batch}")
+  if config.num_scenes % device_count:
+    raise ValueError(
+        f"num_scenes={config.num_scenes} is not divisible by the {device_count} local devices the scenes are "
+        f"sharded over; set num_scenes to a multiple of {device_count}"
+    )
+  if config.num_iterations % config.iterations_per_chunk:
+    raise ValueError(
+        f"num_iterations={config.num_iterations} is not a multiple of iterations_per_chunk="
+        f"{config.iterations_per_chunk}; change one of them"
+    )
+  if config.target_network not in TARGET_NETWORK_KINDS:
+    raise ValueError(f"target_network={config.target_network!r} unknown; use one of {TARGET_NETWORK_KINDS}")
+  phases = tuple(config.phases)
+  if not phases or phases[0][0] != 0:
+    raise ValueError(f"phases={phases!r} must start at iteration 0, e.g. ((0, 3), (1250, 7))")
+  starts = [int(s) for s, _ in phases]
+  if starts != sorted(starts) or len(set(starts)) != len(starts):
+    raise ValueError(f"phases={phases!r}: first iterations must increase strictly")
+  if any(int(n) < 1 for _, n in phases):
+    raise ValueError(f"phases={phases!r}: every phase needs >= 1 object")
+
+
+@struct.dataclass
+class HParams:
+  """Traced hyper-parameters (vmappable for sweeps). See ``default_hparams``."""
+
+  learning_rate: jax.Array
+  momentum: jax.Array
+  weight_decay: jax.Array
+  gamma: jax.Array
+  epsilon_start: jax.Array
+  epsilon_end: jax.Array
+  epsilon_decay: jax.Array
+  huber_delta: jax.Array
+  target_tau: jax.Array
+  reward_weights: Any
+
+
+def default_hparams(reward_weights: Any, **overrides: float) -> HParams:
+  """The paper's / VPG's values: SGD lr 1e-4, momentum 0.9, weight decay 2e-5, gamma 0.5,
+  epsilon max(0.5 * 0.9998^t, 0.1), Huber delta 1, polyak tau 0.005 (if a target net is on)."""
+  values = dict(
+      learning_rate=1e-4,
+      momentum=0.9,
+      weight_decay=2e-5,
+      gamma=0.5,
+      epsilon_start=0.5,
+      epsilon_end=0.1,
+      epsilon_decay=0.9998,
+      huber_delta=1.0,
+      target_tau=0.005,
+  )
+  unknown = set(overrides) - set(values)
+  if unknown:
+    raise ValueError(f"unknown hyper-parameter(s) {sorted(unknown)}; known: {sorted(values)}")
+  values.update(overrides)
+  return HParams(
+      reward_weights=jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), reward_weights),
+      **{k: jnp.asarray(v, jnp.float32) for k, v in values.items()},
+  )
+
+
+def validate_hparams(hparams: HParams) -> None:
+  """Raises ValueError naming an impossible hyper-parameter value (concrete values only)."""
+
+  def check(name, ok, rule):
+    v = np.asarray(getattr(hparams, name))
+    if not np.all(np.isfinite(v)) or not np.all(ok(v)):
+      raise ValueError(f"hyper-parameter {name}={v.tolist()} is invalid: it must be {rule}")
+
+  check("learning_rate", lambda v: v > 0, "> 0")
+  check("momentum", lambda v: (v >= 0) & (v < 1), "in [0, 1)")
+  check("weight_decay", lambda v: v >= 0, ">= 0")
+  check("gamma", lambda v: (v >= 0) & (v < 1), "in [0, 1)")
+  for name in ("epsilon_start", "epsilon_end", "epsilon_decay"):
+    check(name, lambda v: (v >= 0) & (v <= 1), "in [0, 1]")
+  check("huber_delta", lambda v: v > 0, "> 0")
+  check("target_tau", lambda v: (v > 0) & (v <= 1), "in (0, 1]")
+
+
+@struct.dataclass
+class Failure:
+  """First failure seen in the loop (for a clear stop with the scene saved).
+
+  Attributes:
+    failed: bool.
+    iteration: int32 iteration of the failure.
+    scene: int32 scene index (-1 if it came from a replayed sample).
+    reason: int32, 1 = non-finite loss, 2 = physics not ok.
+    env_state: the offending scene's state before the step.
+    action: the action that was executed on it.
+  """
+
+  failed: jax.Array
+  iteration: jax.Array
+  scene: jax.Array
+  reason: jax.Array
+  env_state: Any
+  action: Any
+
+
+FAILURE_REASONS = {1: "non-finite loss", 2: "physics blow-up (env info physics_ok false)"}
+
+
+@struct.dataclass
+class RunnerState:
+  """Everything a run needs to continue (checkpointed as a whole)."""
+
+  params: Any
+  net_state: Any
+  opt_state: Any
+  target_params: Any
+  env_state: Any
+  replay: replay_lib.ReplayState
+  action: Any  # the env's Action, batched: chosen for env_state.obs
+  action_value: jax.Array  # (B,) Q of that action when it was chosen
+  rng: jax.Array
+  iteration: jax.Array
+  failure: Failure
+
+
+def make_optimizer(hparams: HParams) -> optax.GradientTransformation:
+  """SGD with momentum and L2 weight decay added to the gradient (PyTorch's SGD weight_decay, as VPG)."""
+  return optax.chain(
+      optax.add_decayed_weights(hparams.weight_decay),
+      optax.sgd(learning_rate=hparams.learning_rate, momentum=hparams.momentum),
+  )
+
+
+def epsilon_at(hparams: HParams, t: jax.Array) -> jax.Array:
+  """VPG's schedule max(eps_start * eps_decay^t, eps_end)."""
+  return jnp.maximum(hparams.epsilon_start * hparams.epsilon_decay ** t.astype(jnp.float32), hparams.epsilon_end)
+
+
+def huber(x: jax.Array, delta: jax.Array) -> jax.Array:
+  """Huber loss of a residual: quadratic within +-delta, linear outside."""
+  a = jnp.abs(x)
+  q = jnp.minimum(a, delta)
+  return 0.5 * q**2 + delta * (a - q)
+
+
+def num_objects_at(phases: tuple[tuple[int, int], ...], t: jax.Array) -> jax.Array:
+  """Objects in a scene created at iteration t (traced), from the static phase table."""
+  n = jnp.asarray(phases[0][1], jnp.int32)
+  for start, count in phases[1:]:
+    n = jnp.where(t >= start, jnp.int32(count), n)
+  return n
+
+
+def scene_mesh() -> Mesh:
+  """A 1-D mesh over all local devices; the scene batch axis is split over it."""
+  return Mesh(np.asarray(jax.devices()), (SCENE_AXIS,))
+
+
+def _constrain_scenes(tree: Any, mesh: Mesh) -> Any:
+  sharding = NamedSharding(mesh, PartitionSpec(SCENE_AXIS))
+  return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, sharding), tree)
+
+
+def _constrain_replicated(tree: Any, mesh: Mesh) -> Any:
+  sharding = NamedSharding(mesh, PartitionSpec())
+  return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, sharding), tree)
+
+
+def _select(tree_true: Any, tree_false: Any, cond: jax.Array) -> Any:
+  """Per-scene where over a batched pytree (cond has shape (B,))."""
+
+  def sel(a, b):
+    c = cond.reshape(cond.shape + (1,) * (a.ndim - cond.ndim))
+    return jnp.where(c, a, b)
+
+  return jax.tree.map(sel, tree_true, tree_false)
+
+
+def _default_action_cls(env: Any):
+  cls = getattr(env, "Action", None)
+  if cls is None:
+    from mjx_grasp.push_grasp.env import Action as cls  # noqa: N813
+  return cls
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+  """What ``make_train`` returns.
+
+  Attributes:
+    config: the ``TrainConfig``.
+    env, network: the world and the Q-networks used.
+    init: jitted ``init(rng, hparams) -> RunnerState``.
+    run_chunk: jitted ``run_chunk(state, hparams) -> (state, metrics)``; metrics
+      are dicts of (iterations_per_chunk,) arrays, one value per iteration.
+    train: pure ``train(rng, hparams) -> (state, metrics)`` (= init + scan of
+      chunks); metrics are (num_iterations,) per key. jit/vmap it yourself.
+    evaluate: jitted ``evaluate(state, hparams, rng, num_iterations, policy)``
+      with ``policy`` "greedy" or "random_grasp" (static), no learning; returns
+      per-iteration metrics.
+    learner_chunk, env_chunk: jitted variants of ``run_chunk`` doing only the
+      network part (no physics) or only the physics (random actions, no
+      network), for timing splits in the benchmark.
+  """
+
+  config: TrainConfig
+  env: Any
+  network: Any
+  init: Callable
+  run_chunk: Callable
+  train: Callable
+  evaluate: Callable
+  learner_chunk: Callable
+  env_chunk: Callable
+  q_maps: Callable
+
+  def __call__(self, rng, hparams):
+    return self.train(rng, hparams)
+
+
+def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Trainer:
+  """Builds the trainer (see the module docstring).
+
+  Args:
+    config: static settings; validated here before anything compiles.
+    env: optional world object with ``reset / step / observe``,
+      ``heightmap_size``, ``num_rotations``; default ``PushGraspEnv(config.env)``.
+    network: optional Q-network object with ``init / apply / apply_rotations``;
+      default ``networks.q_maps.make_q_network(config.network, heightmap_size)``.
+  """
+  validate_config(config)
+  if env is None:
+    from mjx_grasp.push_grasp.env import PushGraspEnv
+
+    env = PushGraspEnv(config.env)
+  if network is None:
+    from networks.q_maps import make_q_network
+
+    network = make_q_network(config.network, env.heightmap_size)
+  action_cls = _default_action_cls(env)
+  mesh = scene_mesh()
+  B = config.num_scenes
+  M = config.replay_batch
+  H = W = int(env.heightmap_size)
+  R = int(env.num_rotations)
+  rcfg = config.replay
+  phases = tuple((int(s), int(n)) for s, n in config.phases)
+
+  def variables(params, net_state):
+    return {"params": params, **net_state}
+
+  def q_maps(params, net_state, colour, depth, mask):
+    """Both maps, all rotations: (q_push, q_grasp) each (N, R, H, W)."""
+    return network.apply(variables(params, net_state), colour, depth, mask)
+
+  def choose(q_push, q_grasp, rng, epsilon):
+    """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q)."""
+    n = q_push.shape[0]
+    flat_p = q_push.reshape(n, -1)
+    flat_g = q_grasp.reshape(n, -1)
+    best_p, best_g = jnp.max(flat_p, -1), jnp.max(flat_g, -1)
+    if config.grasping_only:
+      greedy_prim = jnp.ones((n,), jnp.int32)
+      max_q = best_g
+    else:
+      greedy_prim = (best_g >= best_p).astype(jnp.int32)
+      max_q = jnp.maximum(best_p, best_g)
+    greedy_idx = jnp.where(greedy_prim == 1, jnp.argmax(flat_g, -1), jnp.argmax(flat_p, -1)).astype(jnp.int32)
+    k_e, k_p, k_i = jax.random.split(rng, 3)
+    if config.grasping_only:
+      rand_prim = jnp.ones((n,), jnp.int32)
+    else:
+      rand_prim = jax.random.randint(k_p, (n,), 0, 2, dtype=jnp.int32)
+    rand_idx = jax.random.randint(k_i, (n,), 0, R * H * W, dtype=jnp.int32)
+    explore = jax.random.uniform(k_e, (n,)) < epsilon
+    prim = jnp.where(explore, rand_prim, greedy_prim)
+    idx = jnp.where(explore, rand_idx, greedy_idx)
+    value = jnp.where(
+        prim == 1,
+        jnp.take_along_axis(flat_g, idx[:, None], -1)[:, 0],
+        jnp.take_along_axis(flat_p, idx[:, None], -1)[:, 0],
+    )
+    rot, row, col = jnp.unravel_index(idx, (R, H, W))
+    action = action_cls(
+        primitive=prim.astype(jnp.int32), rotation=rot.astype(jnp.int32), row=row.astype(jnp.int32),
+        col=col.astype(jnp.int32),
+    )
+    return action, value, max_q
+
+  def random_actions(rng, n, grasp_only):
+    k_p, k_r, k_y, k_x = jax.random.split(rng, 4)
+    prim = jnp.ones((n,), jnp.int32) if grasp_only else jax.random.randint(k_p, (n,), 0, 2, dtype=jnp.int32)
+    return action_cls(
+        primitive=prim,
+        rotation=jax.random.randint(k_r, (n,), 0, R, dtype=jnp.int32),
+        row=jax.random.randint(k_y, (n,), 0, H, dtype=jnp.int32),
+        col=jax.random.randint(k_x, (n,), 0, W, dtype=jnp.int32),
+    )
+
+  def obs_arrays(obs):
+    return obs.colour, obs.depth, obs.target_mask
+
+  def reset_batch(rng, t):
+    state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(rng, B), num_objects_at(phases, t))
+    return _constrain_scenes(state, mesh)
+
+  def step_batch(state, action, rng, hparams):
+    stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(state, action, jax.random.split(rng, B), hparams.reward_weights)
+    return _constrain_scenes(stepped, mesh)
+
+  def loss_fn(params, net_state, colour, depth, mask, prim, rot, row, col, y, weight, delta):
+    n = prim.shape[0]
+    rotations = jnp.stack([rot, (rot + R // 2) % R], axis=1)
+    (qp, qg), new_vars = network.apply_rotations(variables(params, net_state), colour, depth, mask, rotations, True)
+    q = jnp.where((prim == 1)[:, None, None, None], qg, qp)  # (N, 2, H, W)
+    q_exec = q[jnp.arange(n), :, row, col]  # (N, 2)
+    second = (prim == 1) & config.symmetric_grasp_label
+    w = jnp.stack([jnp.ones((n,)), second.astype(jnp.float32)], axis=1) * weight[:, None]
+    per = huber(q_exec - y[:, None], delta)
+    loss = jnp.sum(w * per) / jnp.maximum(jnp.sum(w), 1.0)
+    new_state = {k: v for k, v in dict(new_vars).items() if k != "params"}
+    return loss, (q_exec[:, 0], new_state, jnp.all(jnp.isfinite(per), axis=1))
+
+  def init(rng, hparams):
+    k_net, k_reset, k_act, rng = jax.random.split(rng, 4)
+    net_vars = dict(network.init(k_net))
+    params = net_vars.pop("params")
+    net_state = net_vars
+    opt_state = make_optimizer(hparams).init(params)
+    env_state = reset_batch(k_reset, jnp.int32(0))
+    colour, depth, mask = obs_arrays(env_state.obs)
+    qp, qg = q_maps(params, net_state, colour, depth, mask)
+    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)))
+    one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
+    example = replay_lib.Transition(
+        obs_tm1=one_obs, primitive=jnp.int32(0), rotation=jnp.int32(0), row=jnp.int32(0), col=jnp.int32(0),
+        reward=jnp.float32(0), done=jnp.float32(0), obs_t=one_obs,
+    )
+    failure = Failure(
+        failed=jnp.bool_(False), iteration=jnp.int32(-1), scene=jnp.int32(-1), reason=jnp.int32(0),
+        env_state=jax.tree.map(lambda x: x[0], env_state), action=jax.tree.map(lambda x: x[0], action),
+    )
+    params = _constrain_replicated(params, mesh)
+    return RunnerState(
+        params=params, net_state=net_state, opt_state=opt_state, target_params=params, env_state=env_state,
+        replay=replay_lib.init(example, rcfg), action=action, action_value=value, rng=rng,
+        iteration=jnp.int32(0), failure=failure,
+    )
+
+  def make_iteration(hparams, simulate=True, learn=True):
+    def iteration(rs: RunnerState, _):
+      t = rs.iteration
+      rng, k_step, k_reset, k_act, k_sample = jax.random.split(rs.rng, 5)
+      state = rs.env_state
+      action = rs.action
+      if not learn:  # physics only: random actions, no network
+        action = random_actions(k_act, B, config.grasping_only)
+      if simulate:
+        stepped = step_batch(state, action, k_step, hparams)
+        fresh = reset_batch(k_reset, t + 1)
+        done = stepped.done.astype(bool)
+        next_state = _select(fresh, stepped, done)
+        reward = stepped.reward.astype(jnp.float32)
+        info = stepped.info
+        obs_t = stepped.obs
+      else:  # network only: the scene does not change
+        stepped = next_state = state
+        done = jnp.zeros((B,), bool)
+        reward = jnp.zeros((B,), jnp.float32)
+        info = state.info
+        obs_t = state.obs
+      eps = epsilon_at(hparams, t + 1)
+      physics_ok = jnp.asarray(info["physics_ok"]).astype(bool)
+      metrics = {
+          "epsilon": eps,
+          "reward": jnp.mean(reward),
+          "predicted_q": jnp.mean(rs.action_value),
+          "num_objects": num_objects_at(phases, t + 1).astype(jnp.float32),
+          "physics_ok": jnp.all(physics_ok).astype(jnp.float32),
+      }
+      grasp = jnp.asarray(info["grasp"], jnp.float32)
+      push = jnp.asarray(info["push"], jnp.float32)
+      n_grasp = jnp.sum(grasp)
+      metrics.update(
+          grasp_success=jnp.sum(jnp.asarray(info["grasp_success"], jnp.float32) * grasp) / jnp.maximum(n_grasp, 1.0),
+          target_success=jnp.sum(jnp.asarray(info["target_grasped"], jnp.float32) * grasp) / jnp.maximum(n_grasp, 1.0),
+          num_grasps=n_grasp,
+          push_ratio=jnp.mean(push),
+          episodes_done=jnp.sum(done.astype(jnp.float32)),
+          episode_return=jnp.sum(jnp.where(done, jnp.asarray(info["episode_return"], jnp.float32), 0.0))
+          / jnp.maximum(jnp.sum(done.astype(jnp.float32)), 1.0),
+      )
+      if not learn:
+        rs = rs.replace(env_state=next_state, rng=rng, iteration=t + 1)
+        metrics.update(loss=jnp.float32(0.0), td_abs=jnp.float32(0.0), label=jnp.float32(0.0))
+        return rs, metrics
+
+      # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions.
+      colour_n, depth_n, mask_n = obs_arrays(next_state.obs)
+      qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
+      next_action, next_value, max_q = choose(qp, qg, k_act, eps)
+      if config.target_network != "none":
+        tqp, tqg = q_maps(rs.target_params, rs.net_state, colour_n, depth_n, mask_n)
+        max_q = jnp.max(tqg.reshape(B, -1), -1)
+        if not config.grasping_only:
+          max_q = jnp.maximum(max_q, jnp.max(tqp.reshape(B, -1), -1))
+      not_done = 1.0 - done.astype(jnp.float32)
+      y_new = reward + hparams.gamma * not_done * jax.lax.stop_gradient(max_q)
+
+      colour_tm1, depth_tm1, mask_tm1 = obs_arrays(state.obs)
+      colour_t, depth_t, mask_t = obs_arrays(obs_t)
+      new = replay_lib.Transition(
+          obs_tm1=replay_lib.compress_obs(colour_tm1, depth_tm1, mask_tm1),
+          primitive=action.primitive, rotation=action.rotation, row=action.row, col=action.col,
+          reward=reward, done=done.astype(jnp.float32),
+          obs_t=replay_lib.compress_obs(colour_t, depth_t, mask_t),
+      )
+      replay, new_idx = replay_lib.add(rs.replay, new, rcfg)
+      # Learn on the new transitions in float32 as the agent saw them, plus replayed ones.
+      prim, rot, row, col = action.primitive, action.rotation, action.row, action.col
+      y, weight = y_new, jnp.ones((B,), jnp.float32)
+      colour_b, depth_b, mask_b = colour_tm1, depth_tm1, mask_tm1
+      if M > 0:
+        idx_s, sampled, valid = replay_lib.sample(replay, k_sample, M, rcfg)
+        sc_t, sd_t, sm_t = replay_lib.decompress_obs(sampled.obs_t)
+        bp = rs.target_params if config.target_network != "none" else rs.params
+        sqp, sqg = q_maps(bp, rs.net_state, sc_t, sd_t, sm_t)
+        smax = jnp.max(sqg.reshape(M, -1), -1)
+        if not config.grasping_only:
+          smax = jnp.maximum(smax, jnp.max(sqp.reshape(M, -1), -1))
+        y_s = sampled.reward + hparams.gamma * (1.0 - sampled.done) * jax.lax.stop_gradient(smax)
+        sc, sd, sm = replay_lib.decompress_obs(sampled.obs_tm1)
+        cat = lambda a, b: jnp.concatenate([a, b.astype(a.dtype)], axis=0)  # noqa: E731
+        colour_b, depth_b, mask_b = cat(colour_b, sc), cat(depth_b, sd), cat(mask_b, sm)
+        prim, rot, row, col = cat(prim, sampled.primitive), cat(rot, sampled.rotation), cat(row, sampled.row), cat(
+            col, sampled.col
+        )
+        y, weight = cat(y, y_s), cat(weight, valid)
+      (loss, (q_exec, net_state, finite)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+          rs.params, rs.net_state, colour_b, depth_b, mask_b, prim, rot, row, col, y, weight, hparams.huber_delta
+      )
+      tx = make_optimizer(hparams)
+      updates, opt_state = tx.update(grads, rs.opt_state, rs.params)
+      params = _constrain_replicated(optax.apply_updates(rs.params, updates), mesh)
+      surprise = jnp.abs(jax.lax.stop_gradient(q_exec) - y)
+      replay = replay_lib.update_priorities(replay, new_idx, surprise[:B])
+      if M > 0:
+        replay = replay_lib.update_priorities(replay, idx_s, surprise[B:])
+      if config.target_network == "polyak":
+        target_params = jax.tree.map(
+            lambda tp, p: (1.0 - hparams.target_tau) * tp + hparams.target_tau * p, rs.target_params, params
+        )
+      elif config.target_network == "periodic":
+        copy = (t + 1) % config.target_update_period == 0
+        target_params = jax.tree.map(lambda tp, p: jnp.where(copy, p, tp), rs.target_params, params)
+      else:
+        target_params = rs.target_params
+
+      # First failure: remember the offending scene (state before the step, and the action).
+      bad_scene = (~physics_ok) | (~finite[:B])
+      loss_ok = jnp.isfinite(loss)
+      any_bad = jnp.any(bad_scene) | ~loss_ok
+      scene = jnp.where(jnp.any(bad_scene), jnp.argmax(bad_scene), -1).astype(jnp.int32)
+      pick = jnp.maximum(scene, 0)
+      record = any_bad & ~rs.failure.failed
+      new_failure = Failure(
+          failed=jnp.bool_(True), iteration=t, scene=scene,
+          reason=jnp.where(jnp.any(~physics_ok), 2, 1).astype(jnp.int32),
+          env_state=jax.tree.map(lambda x: x[pick], state), action=jax.tree.map(lambda x: x[pick], action),
+      )
+      failure = jax.tree.map(lambda a, b: jnp.where(record, a, b), new_failure, rs.failure)
+
+      metrics.update(loss=loss, td_abs=jnp.mean(surprise[:B]), label=jnp.mean(y_new))
+      rs = RunnerState(
+          params=params, net_state=net_state, opt_state=opt_state, target_params=target_params,
+          env_state=next_state, replay=replay, action=next_action, action_value=next_value, rng=rng,
+          iteration=t + 1, failure=failure,
+      )
+      return rs, metrics
+
+    return iteration
+
+  def chunk_impl(rs, hparams, simulate=True, learn=True):
+    return jax.lax.scan(make_iteration(hparams, simulate, learn), rs, None, length=config.iterations_per_chunk)
+
+  def train(rng, hparams):
+    rs = init(rng, hparams)
+    rs, metrics = jax.lax.scan(lambda s, _: chunk_impl(s, hparams), rs, None, length=config.num_chunks)
+    return rs, jax.tree.map(lambda m: m.reshape((-1,) + m.shape[2:]), metrics)
+
+  def evaluate(rs, hparams, rng, num_iterations, policy):
+    """Runs a policy without learning from freshly reset scenes of the last phase."""
+    t_last = jnp.int32(phases[-1][0])
+
+    def body(carry, _):
+      state, rng = carry
+      rng, k_act, k_step, k_reset = jax.random.split(rng, 4)
+      if policy == "greedy":
+        qp, qg = q_maps(rs.params, rs.net_state, *obs_arrays(state.obs))
+        action, _, _ = choose(qp, qg, k_act, jnp.float32(0.0))
+      elif policy == "random_grasp":
+        action = random_actions(k_act, B, True)
+      else:
+        raise ValueError(f"policy {policy!r} unknown; use 'greedy' or 'random_grasp'")
+      stepped = step_batch(state, action, k_step, hparams)
+      done = stepped.done.astype(bool)
+      state = _select(reset_batch(k_reset, t_last), stepped, done)
+      info = stepped.info
+      grasp = jnp.asarray(info["grasp"], jnp.float32)
+      out = {
+          "grasps": jnp.sum(grasp),
+          "grasp_successes": jnp.sum(jnp.asarray(info["grasp_success"], jnp.float32) * grasp),
+          "target_successes": jnp.sum(jnp.asarray(info["target_grasped"], jnp.float32) * grasp),
+          "pushes": jnp.sum(jnp.asarray(info["push"], jnp.float32)),
+          "physics_ok": jnp.all(jnp.asarray(info["physics_ok"]).astype(bool)).astype(jnp.float32),
+      }
+      return (state, rng), out
+
+    k0, rng = jax.random.split(rng)
+    state = reset_batch(k0, t_last)
+    _, out = jax.lax.scan(body, (state, rng), None, length=num_iterations)
+    return out
+
+  return Trainer(
+      config=config, env=env, network=network,
+      init=jax.jit(init),
+      run_chunk=jax.jit(chunk_impl),
+      train=train,
+      evaluate=jax.jit(evaluate, static_argnums=(3, 4)),
+      learner_chunk=jax.jit(functools.partial(chunk_impl, simulate=False, learn=True)),
+      env_chunk=jax.jit(functools.partial(chunk_impl, simulate=True, learn=False)),
+      q_maps=jax.jit(q_maps),
+  )
+
+
+def scene_snapshot(failure: Failure) -> dict[str, np.ndarray]:
+  """Flattens a recorded failure into named numpy arrays (for ``np.savez``)."""
+  flat = {}
+  for path, leaf in jax.tree_util.tree_flatten_with_path(
+      {"env_state": failure.env_state, "action": failure.action}
+  )[0]:
+    flat[jax.tree_util.keystr(path)] = np.asarray(leaf)
+  flat["iteration"] = np.asarray(failure.iteration)
+  flat["scene"] = np.asarray(failure.scene)
+  flat["reason"] = np.asarray(failure.reason)
+  return flat

@@ -1,0 +1,191 @@
+"""Greedy evaluation of a push-grasp policy on scenario sets, in one jitted batch.
+
+Every trial of every scenario runs side by side: the scenes are stacked into
+one batch of ``S * T`` (scenarios x trials), the policy acts greedily (no
+exploration) for up to ``max_actions`` actions, and a trial freezes once its
+episode ends (target grasped, target lost, workspace empty, or the world's own
+limits). Each trial gets its own physics randomness: the scenario's object
+poses are perturbed by a small random shift and yaw before physics settles
+them, so trials of one scenario differ the way repeated real trials do.
+
+Agents see the world only through ``reset_to / step / observe``; the policy is
+a function ``q_maps(colour, depth, target_mask) -> (q_push, q_grasp)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+  """Static evaluation settings.
+
+  Attributes:
+    max_actions: actions per trial (GIT: success = target grasped within 20).
+    success_within: also report success within this many actions (5).
+    position_jitter: std of the per-trial shift of every object (m).
+    yaw_jitter: std of the per-trial rotation of every object about z (rad).
+    grasping_only: the policy never pushes (the Grasping-only baseline).
+  """
+
+  max_actions: int = 20
+  success_within: int = 5
+  position_jitter: float = 0.002
+  yaw_jitter: float = 0.02
+  grasping_only: bool = False
+
+  def __post_init__(self):
+    if self.max_actions < 1:
+      raise ValueError(f"max_actions must be >= 1, got {self.max_actions}")
+    if self.success_within < 1:
+      raise ValueError(f"success_within must be >= 1, got {self.success_within}")
+    if self.position_jitter < 0 or self.yaw_jitter < 0:
+      raise ValueError("position_jitter and yaw_jitter must be >= 0")
+
+
+def greedy_actions(q_push: jax.Array, q_grasp: jax.Array, grasping_only: bool,
+                   action_cls: Any):
+  """argmax over (primitive, rotation, pixel) of (B, R, H, W) Q maps."""
+  b, r, h, w = q_grasp.shape
+  flat_p, flat_g = q_push.reshape(b, -1), q_grasp.reshape(b, -1)
+  if grasping_only:
+    prim = jnp.ones((b,), jnp.int32)
+  else:
+    prim = (flat_g.max(-1) >= flat_p.max(-1)).astype(jnp.int32)
+  idx = jnp.where(prim == 1, flat_g.argmax(-1), flat_p.argmax(-1))
+  rot, row, col = jnp.unravel_index(idx, (r, h, w))
+  i32 = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
+  return action_cls(primitive=prim, rotation=i32(rot), row=i32(row), col=i32(col))
+
+
+def _quat_mul(a, b):
+  aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
+  bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
+  return jnp.stack([aw * bw - ax * bx - ay * by - az * bz,
+                    aw * bx + ax * bw + ay * bz - az * by,
+                    aw * by - ax * bz + ay * bw + az * bx,
+                    aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def jitter_poses(rng, slot_pos, slot_quat, active, cfg: EvalConfig):
+  """Perturbs the active slots' x, y and yaw (one trial's physics randomness)."""
+  k_xy, k_yaw = jax.random.split(rng)
+  n = slot_pos.shape[0]
+  shift = cfg.position_jitter * jax.random.normal(k_xy, (n, 2))
+  yaw = cfg.yaw_jitter * jax.random.normal(k_yaw, (n,))
+  half = 0.5 * yaw
+  dq = jnp.stack([jnp.cos(half), jnp.zeros(n), jnp.zeros(n), jnp.sin(half)], -1)
+  pos = slot_pos.at[:, :2].add(jnp.where(active[:, None], shift, 0.0))
+  quat = jnp.where(active[:, None], _quat_mul(dq, slot_quat), slot_quat)
+  return pos, quat
+
+
+def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
+                            ) -> Callable:
+  """Builds ``evaluate(policy_params, rng, slots, trials) -> per-trial results``.
+
+  Args:
+    env: a push-grasp world with ``reset_to``, ``step`` and ``Action``.
+    q_maps: ``q_maps(policy_params, colour, depth, target_mask) -> (q_push,
+      q_grasp)`` for a batch (B, ...) of observations.
+    cfg: evaluation settings.
+
+  Returns:
+    A function ``evaluate(policy_params, rng, slot_pos (S,N,3), slot_quat
+    (S,N,4), slot_rgb (S,N,3), active (S,N), target_slot (S,), trials)`` (jit
+    it with ``trials`` static) returning a dict of (S, trials) arrays:
+    ``success``, ``num_actions`` (actions taken), ``success_action`` (the
+    action that grasped the target, 0 if none), ``grasps``,
+    ``grasp_successes``, ``pushes``, ``physics_ok``.
+  """
+  action_cls = env.Action
+
+  def evaluate(policy_params, rng, slot_pos, slot_quat, slot_rgb, active,
+               target_slot, trials: int):
+    s = slot_pos.shape[0]
+    rep = lambda x: jnp.repeat(jnp.asarray(x), trials, axis=0)  # noqa: E731
+    pos, quat, rgb, act, tgt = map(rep, (slot_pos, slot_quat, slot_rgb, active,
+                                         target_slot))
+    keys = jax.random.split(rng, s * trials)
+    pos, quat = jax.vmap(lambda k, p, q, a: jitter_poses(k, p, q, a, cfg))(
+        keys, pos, quat, act)
+    state = jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
+    b = s * trials
+    zeros_f = jnp.zeros((b,), jnp.float32)
+    carry0 = dict(state=state, finished=state.done, success=zeros_f,
+                  num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
+                  grasp_successes=zeros_f, pushes=zeros_f,
+                  physics_ok=jnp.ones((b,), bool))
+
+    def body(carry, t):
+      state = carry["state"]
+      obs = state.obs
+      q_push, q_grasp = q_maps(policy_params, obs.colour, obs.depth,
+                               obs.target_mask)
+      action = greedy_actions(q_push, q_grasp, cfg.grasping_only, action_cls)
+      stepped = jax.vmap(env.step, in_axes=(0, 0, None, None))(
+          state, action, None, env.default_reward_weights())
+      live = ~carry["finished"]
+      livef = live.astype(jnp.float32)
+      info = stepped.info
+      grasped = live & (info["target_grasped"] > 0.5)
+      out = dict(
+          state=jax.tree.map(
+              lambda a, b_: jnp.where(
+                  live.reshape(live.shape + (1,) * (a.ndim - 1)), a, b_),
+              stepped, state),
+          finished=carry["finished"] | (live & stepped.done),
+          success=jnp.maximum(carry["success"], grasped.astype(jnp.float32)),
+          num_actions=carry["num_actions"] + livef,
+          success_action=jnp.where(grasped, (t + 1).astype(jnp.float32),
+                                   carry["success_action"]),
+          grasps=carry["grasps"] + livef * info["grasp"],
+          grasp_successes=carry["grasp_successes"]
+          + livef * info["grasp"] * info["grasp_success"],
+          pushes=carry["pushes"] + livef * info["push"],
+          physics_ok=carry["physics_ok"] & (~live | info["physics_ok"]),
+      )
+      return out, None
+
+    final, _ = jax.lax.scan(body, carry0, jnp.arange(cfg.max_actions))
+    keys_out = ("success", "num_actions", "success_action", "grasps",
+                "grasp_successes", "pushes", "physics_ok")
+    return {k: final[k].reshape(s, trials) for k in keys_out}
+
+  return evaluate
+
+
+def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
+  """Success rate, actions and grasp statistics of (..., trials) result arrays."""
+  success = np.asarray(results["success"], bool).ravel()
+  actions = np.asarray(results["success_action"], float).ravel()
+  grasps = np.asarray(results["grasps"], float).ravel()
+  good_grasps = np.asarray(results["grasp_successes"], float).ravel()
+  pushes = np.asarray(results["pushes"], float).ravel()
+  n = success.size
+  succ_actions = actions[success]
+  return {
+      "trials": int(n),
+      "success_rate": float(success.mean()) if n else 0.0,
+      "mean_actions": float(succ_actions.mean()) if succ_actions.size else None,
+      "std_actions": float(succ_actions.std()) if succ_actions.size else None,
+      f"success_within_{cfg.success_within}": float(
+          (success & (actions <= cfg.success_within)).mean()) if n else 0.0,
+      "grasp_success_rate": (float(good_grasps.sum() / grasps.sum())
+                             if grasps.sum() else None),
+      "pushes_per_trial": float(pushes.mean()) if n else 0.0,
+      "actions_per_trial": float(np.asarray(results["num_actions"]).mean()),
+      "physics_ok": bool(np.asarray(results["physics_ok"]).all()),
+  }
+
+
+def stack_slots(slot_tuples: Sequence[tuple]) -> tuple[np.ndarray, ...]:
+  """Stacks per-scenario ``scenario_to_slots`` tuples into (S, ...) arrays."""
+  cols = list(zip(*slot_tuples))
+  return tuple(np.stack([np.asarray(c) for c in col]) for col in cols)

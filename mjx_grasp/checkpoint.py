@@ -1,0 +1,179 @@
+"""Atomic checkpoints of whole runner states with orbax.
+
+Layout of a checkpoint directory::
+
+  DIR/step_00000040/state/...      orbax PyTree checkpoint of the state
+  DIR/step_00000040/metadata.json  small JSON (config name, overrides, ...)
+
+Atomicity: everything for step N is first written into ``DIR/.tmp-step_N-<pid>``
+(orbax itself also writes into a temporary folder and renames it when it has
+finished), and only then is that folder renamed to ``step_N``. A POSIX rename
+of a directory is atomic, so a process killed at any moment leaves either a
+complete ``step_N`` or none; leftover ``.tmp-*`` folders are ignored by readers
+and removed by the next save.
+
+orbax is imported lazily: pure benchmarks (and the GPU machine, whose carried
+tree is size-limited) never need it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from typing import Any
+
+_STEP_RE = re.compile(r"^step_(\d+)$")
+_STATE = "state"
+_METADATA = "metadata.json"
+
+
+def _orbax():
+  try:
+    import orbax.checkpoint as ocp
+  except ImportError as e:  # pragma: no cover - depends on the install
+    raise ImportError(
+        "checkpointing needs orbax-checkpoint; install the 'run' extra: pip install -e '.[run]'"
+    ) from e
+  return ocp
+
+
+def _step_dir(directory: str, step: int) -> str:
+  return os.path.join(os.path.abspath(directory), f"step_{int(step):08d}")
+
+
+def all_checkpoint_steps(directory: str) -> list[int]:
+  """Sorted steps of the complete checkpoints in ``directory`` ([] if none or no directory)."""
+  if not os.path.isdir(directory):
+    return []
+  steps = []
+  for name in os.listdir(directory):
+    m = _STEP_RE.match(name)
+    if m and os.path.isdir(os.path.join(directory, name)):
+      steps.append(int(m.group(1)))
+  return sorted(steps)
+
+
+def latest_checkpoint_step(directory: str) -> int | None:
+  """The newest complete checkpoint's step, or None if there is none."""
+  steps = all_checkpoint_steps(directory)
+  return steps[-1] if steps else None
+
+
+def save_checkpoint(
+    directory: str, step: int, state: Any, metadata: dict | None = None, keep: int | None = None
+) -> str:
+  """Saves ``state`` (a pytree of arrays) as checkpoint ``step``, atomically.
+
+  Args:
+    directory: checkpoint folder (created if missing).
+    step: non-negative int (e.g. the training iteration).
+    state: pytree of jax/numpy arrays (flax.struct dataclasses are fine).
+    metadata: JSON-serialisable dict stored beside the state.
+    keep: if set, delete all but the newest ``keep`` checkpoints afterwards.
+
+  Returns:
+    The path of the written checkpoint.
+  """
+  if int(step) < 0:
+    raise ValueError(f"checkpoint step must be >= 0, got {step}")
+  if keep is not None and keep < 1:
+    raise ValueError(f"keep must be >= 1 or None, got {keep}")
+  ocp = _orbax()
+  directory = os.path.abspath(directory)
+  os.makedirs(directory, exist_ok=True)
+  for name in os.listdir(directory):  # debris of killed saves
+    if name.startswith(".tmp-step_"):
+      shutil.rmtree(os.path.join(directory, name), ignore_errors=True)
+  final = _step_dir(directory, step)
+  tmp = os.path.join(directory, f".tmp-step_{int(step):08d}-{os.getpid()}")
+  try:
+    os.makedirs(tmp)
+    checkpointer = ocp.StandardCheckpointer()
+    checkpointer.save(os.path.join(tmp, _STATE), state)
+    checkpointer.wait_until_finished()
+    with open(os.path.join(tmp, _METADATA), "w") as f:
+      json.dump({"step": int(step), **(metadata or {})}, f, indent=2, default=str)
+      f.flush()
+      os.fsync(f.fileno())
+    if os.path.exists(final):  # re-saving a step: replace the old one
+      shutil.rmtree(final)
+    os.rename(tmp, final)
+  except BaseException:
+    shutil.rmtree(tmp, ignore_errors=True)
+    raise
+  if keep is not None:
+    for old in all_checkpoint_steps(directory)[:-keep]:
+      shutil.rmtree(_step_dir(directory, old), ignore_errors=True)
+  return final
+
+
+def read_metadata(directory: str, step: int | None = None) -> dict:
+  """The metadata dict of checkpoint ``step`` (default: the latest)."""
+  path = _resolve(directory, step)
+  meta_path = os.path.join(path, _METADATA)
+  try:
+    with open(meta_path) as f:
+      return json.load(f)
+  except FileNotFoundError as e:
+    raise ValueError(f"checkpoint {path} is corrupt: {_METADATA} is missing; delete the folder and resume from an older step") from e
+  except json.JSONDecodeError as e:
+    raise ValueError(f"checkpoint {path} is corrupt: {meta_path} is not valid JSON ({e}); delete the folder") from e
+
+
+def _resolve(directory: str, step: int | None) -> str:
+  if not os.path.isdir(directory):
+    raise FileNotFoundError(f"no checkpoint directory at {os.path.abspath(directory)}; train first or fix the path")
+  if step is None:
+    step = latest_checkpoint_step(directory)
+    if step is None:
+      raise FileNotFoundError(
+          f"no checkpoint (step_NNNNNNNN folder) in {os.path.abspath(directory)}; train first or fix the path"
+      )
+  path = _step_dir(directory, step)
+  if not os.path.isdir(path):
+    raise FileNotFoundError(
+        f"no checkpoint for step {step} in {os.path.abspath(directory)}; available: {all_checkpoint_steps(directory)}"
+    )
+  return path
+
+
+def restore_checkpoint(directory: str, target: Any = None, step: int | None = None) -> tuple[Any, dict]:
+  """Restores checkpoint ``step`` (default: the latest) from ``directory``.
+
+  Args:
+    directory: checkpoint folder given to ``save_checkpoint``.
+    target: optional pytree with the structure, shapes, dtypes (and shardings)
+      of the saved state; the result then has the same structure (needed to get
+      flax.struct dataclasses back). Without it, nested dicts are returned.
+    step: which checkpoint; None means the latest.
+
+  Returns:
+    (state, metadata).
+
+  Raises:
+    FileNotFoundError: no such directory / checkpoint.
+    ValueError: the checkpoint is corrupt or does not match ``target``.
+  """
+  path = _resolve(directory, step)
+  metadata = read_metadata(directory, step if step is not None else int(_STEP_RE.match(os.path.basename(path)).group(1)))
+  state_path = os.path.join(path, _STATE)
+  if not os.path.isdir(state_path):
+    raise ValueError(f"checkpoint {path} is corrupt: its '{_STATE}' folder is missing; delete the folder")
+  ocp = _orbax()
+  checkpointer = ocp.StandardCheckpointer()
+  try:
+    if target is None:
+      state = checkpointer.restore(state_path)
+    else:
+      import jax
+
+      abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+      state = checkpointer.restore(state_path, abstract)
+  except (FileNotFoundError, ValueError, KeyError, TypeError, OSError) as e:
+    raise ValueError(
+        f"checkpoint {path} could not be restored ({type(e).__name__}: {e}); it is corrupt or was written by a "
+        "different config (structure/shape mismatch): use the config it was trained with, or delete it"
+    ) from e
+  return state, metadata

@@ -1,0 +1,333 @@
+"""The push-grasp world: batched, jittable ``reset`` / ``step`` / ``observe``.
+
+One scene per call; batch with `jax.vmap` (every function is pure). Data flows
+one way: scene -> heightmaps -> (agent) action -> primitive by physics -> next
+scene -> heightmaps -> reward.
+
+* ``reset(rng, num_objects)`` drops ``num_objects`` random slots of the object
+  pool onto the table, lets physics settle them, picks one as the target (its
+  own colour; distractors get the other colours of the palette) and renders.
+* ``reset_to(rng, slot_pos, slot_quat, slot_rgb, active, target_slot)`` starts
+  from a given scene (scenario files), also settled by physics.
+* ``step(state, action, rng, reward_weights)`` executes one push or grasp by
+  physics (`primitives.execute`), parks objects that left the workspace
+  (pushed off, or lifted out by a successful grasp), renders and rewards.
+
+Episode logic (`EnvConfig`): ``done`` when the target was grasped, the target
+left the workspace, the workspace is empty, after ``max_no_change`` actions in
+a row that changed nothing (VPG: 10), after ``max_actions`` actions, or when the
+physics went non-finite (``info["physics_ok"]`` false). The env never resets
+itself: the agent selects ``where(done, reset_state, state)`` (PureJaxRL).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from mjx_grasp.push_grasp import heightmap as heightmap_lib
+from mjx_grasp.push_grasp import primitives as primitives_lib
+from mjx_grasp.push_grasp import rewards as rewards_lib
+from mjx_grasp.push_grasp import scene as scene_lib
+
+# The observation *is* the set of heightmaps (colour, depth, target mask).
+Observation = heightmap_lib.Heightmaps
+
+# VPG's block colours (tableau palette), RGB in [0, 1]. The target gets one of
+# them, the distractors the others, so the target's colour is its own.
+PALETTE = np.array([
+    [78, 121, 167], [89, 161, 79], [156, 117, 95], [242, 142, 43],
+    [237, 201, 72], [186, 176, 172], [255, 87, 89], [176, 122, 161],
+    [118, 183, 178], [255, 157, 167]], np.float32) / 255.0
+
+INFO_FLAGS = ("grasp_success", "target_grasped", "push", "grasp",
+              "scene_changed", "push_touched_target", "margin_increased",
+              "grasp_on_target", "non_target_grasped", "target_lost")
+
+
+@flax.struct.dataclass
+class Action:
+  """One action: int32 scalars (batch them by stacking)."""
+
+  primitive: jax.Array  # 0 = push, 1 = grasp
+  rotation: jax.Array  # k in [0, num_rotations)
+  row: jax.Array  # heightmap pixel
+  col: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+  """Static settings of the push-grasp world.
+
+  Attributes:
+    scene: model settings (workspace, object pool, physics).
+    heightmap: resolution and workspace of the observations.
+    primitives: heights, strokes and durations of push / grasp.
+    reward: reward variant and detection thresholds.
+    num_rotations: K; rotation k means angle k * 2 pi / K.
+    max_actions: actions per episode before it ends.
+    max_no_change: consecutive actions that change nothing before a reset
+      (VPG: 10).
+    settle_steps: physics steps that let dropped objects come to rest.
+    num_objects: objects of a default reset (training phases override it).
+    push_surface_radius: pushes start above the highest point within this many
+      pixels of the chosen one, so the fingers do not land on an object's edge.
+  """
+
+  scene: scene_lib.SceneConfig = scene_lib.SceneConfig()
+  heightmap: heightmap_lib.HeightmapConfig = heightmap_lib.HeightmapConfig()
+  primitives: primitives_lib.PrimitiveConfig = primitives_lib.PrimitiveConfig()
+  reward: rewards_lib.RewardConfig = rewards_lib.RewardConfig()
+  num_rotations: int = 16
+  max_actions: int = 30
+  max_no_change: int = 10
+  settle_steps: int = 300
+  num_objects: int = 7
+  push_surface_radius: int = 3
+
+  def __post_init__(self):
+    sizes = {"scene.workspace_size": self.scene.workspace_size,
+             "heightmap.workspace_size": self.heightmap.workspace_size,
+             "reward.workspace_size": self.reward.workspace_size}
+    if len(set(sizes.values())) != 1:
+      raise ValueError(
+          f"EnvConfig: the workspace sizes differ ({sizes}); set all three to "
+          "the same value (or use EnvConfig.with_workspace(size))")
+    if self.reward.num_rotations != self.num_rotations:
+      raise ValueError(
+          f"EnvConfig: reward.num_rotations={self.reward.num_rotations} differs "
+          f"from num_rotations={self.num_rotations}; set both to the same value")
+    if self.reward.push_length != self.primitives.push_length:
+      raise ValueError(
+          f"EnvConfig: reward.push_length={self.reward.push_length} differs from "
+          f"primitives.push_length={self.primitives.push_length}")
+    for name in ("num_rotations", "max_actions", "max_no_change"):
+      if int(getattr(self, name)) < 1:
+        raise ValueError(f"EnvConfig.{name} must be >= 1, got {getattr(self, name)}")
+    if self.settle_steps < 0:
+      raise ValueError(f"EnvConfig.settle_steps must be >= 0, got {self.settle_steps}")
+    if not 1 <= self.num_objects <= len(self.scene.object_pool):
+      raise ValueError(
+          f"EnvConfig.num_objects={self.num_objects} must be in [1, "
+          f"{len(self.scene.object_pool)}] (the size of scene.object_pool)")
+
+  def with_workspace(self, size: float) -> "EnvConfig":
+    """The same settings on a workspace of side ``size`` (m), kept consistent."""
+    return dataclasses.replace(
+        self,
+        scene=dataclasses.replace(self.scene, workspace_size=size),
+        heightmap=dataclasses.replace(self.heightmap, workspace_size=size),
+        reward=dataclasses.replace(self.reward, workspace_size=size))
+
+  @property
+  def heightmap_size(self) -> int:
+    return int(self.heightmap.resolution)
+
+
+@flax.struct.dataclass
+class EnvState:
+  """One scene (a pytree; batch by vmap).
+
+  Attributes:
+    data: MJX physics state.
+    obs: heightmaps of the current scene.
+    active: (N,) bool, slots in the workspace.
+    target_slot: int32 slot of the target.
+    slot_rgb: (N, 3) colour per slot.
+    reward: reward of the last action.
+    done: the episode is over (the agent resets the scene).
+    num_actions: actions taken in this episode.
+    no_change_count: consecutive actions that changed nothing.
+    episode_return: sum of rewards in this episode.
+    info: per-step flags (float32 0/1) and measures, see `INFO_FLAGS`.
+  """
+
+  data: mjx.Data
+  obs: Observation
+  active: jax.Array
+  target_slot: jax.Array
+  slot_rgb: jax.Array
+  reward: jax.Array
+  done: jax.Array
+  num_actions: jax.Array
+  no_change_count: jax.Array
+  episode_return: jax.Array
+  info: dict[str, Any]
+
+
+class PushGraspEnv:
+  """The MJX push-grasp world (see the module docstring)."""
+
+  Action = Action
+
+  def __init__(self, config: EnvConfig = EnvConfig()):
+    self.config = config
+    self.mj_model, self.layout = scene_lib.build_model(config.scene)
+    self.mjx_model = mjx.put_model(self.mj_model)
+    self._data0 = scene_lib.initial_data(self.mj_model, self.layout)
+    self._render = heightmap_lib.make_renderer(config.scene.object_pool,
+                                               config.heightmap)
+    self._execute = primitives_lib.make_execute(self.layout, config.primitives)
+    self.heightmap_size = config.heightmap_size
+    self.num_rotations = int(config.num_rotations)
+    self.num_slots = self.layout.num_slots
+
+  @staticmethod
+  def default_config() -> EnvConfig:
+    return EnvConfig()
+
+  def default_reward_weights(self) -> rewards_lib.RewardWeights:
+    return rewards_lib.RewardWeights()
+
+  # -- observation ---------------------------------------------------------
+
+  def observe(self, state: EnvState) -> Observation:
+    return state.obs
+
+  def render(self, data: mjx.Data, slot_rgb, active, target_slot) -> Observation:
+    pos, quat = scene_lib.object_poses(self.layout, data)
+    return self._render(pos, quat, slot_rgb, active, target_slot)
+
+  # -- reset ---------------------------------------------------------------
+
+  def reset(self, rng: jax.Array, num_objects: Any = None) -> EnvState:
+    """A new random scene of ``num_objects`` (may be traced) settled objects."""
+    if num_objects is None:
+      num_objects = self.config.num_objects
+    k_drop, k_target, k_colour = jax.random.split(rng, 3)
+    pos, quat, active = scene_lib.sample_drop_poses(k_drop, self.config.scene,
+                                                    num_objects)
+    # Target: a uniformly random active slot (Gumbel-max over the active ones).
+    gumbel = jax.random.gumbel(k_target, (self.num_slots,))
+    target = jnp.argmax(jnp.where(active, gumbel, -jnp.inf)).astype(jnp.int32)
+    slot_rgb = self._colours(k_colour, target)
+    return self._start(pos, quat, slot_rgb, active, target)
+
+  def reset_to(self, rng: jax.Array, slot_pos, slot_quat, slot_rgb, active,
+               target_slot) -> EnvState:
+    """Starts from a given scene (e.g. `scenarios.scenario_to_slots`).
+
+    ``rng`` is unused by the deterministic physics, kept for a uniform API.
+    """
+    del rng
+    return self._start(jnp.asarray(slot_pos), jnp.asarray(slot_quat),
+                       jnp.asarray(slot_rgb, jnp.float32),
+                       jnp.asarray(active, bool),
+                       jnp.asarray(target_slot, jnp.int32))
+
+  def _colours(self, rng, target):
+    perm = jax.random.permutation(rng, len(PALETTE))
+    others = jnp.asarray(PALETTE)[perm[1:]]
+    slots = jnp.arange(self.num_slots)
+    # Distractor i takes the i-th other colour (cycling when the pool is large).
+    distractor = others[jnp.mod(slots, len(PALETTE) - 1)]
+    return jnp.where((slots == target)[:, None], jnp.asarray(PALETTE)[perm[0]],
+                     distractor)
+
+  def _start(self, pos, quat, slot_rgb, active, target) -> EnvState:
+    data = scene_lib.set_object_poses(self.layout, self._data0, pos, quat, active)
+    data = scene_lib.settle(self.mjx_model, data, self.config.settle_steps)
+    data, active = self._park_outside(data, active)
+    obs = self.render(data, slot_rgb, active, target)
+    zero = jnp.float32(0.0)
+    info = {k: zero for k in INFO_FLAGS}
+    info.update(physics_ok=_finite(data), num_actions=jnp.int32(0),
+                episode_return=zero, no_change_count=jnp.int32(0))
+    return EnvState(
+        data=data, obs=obs, active=active, target_slot=target,
+        slot_rgb=slot_rgb, reward=zero,
+        done=~active[target] | ~info["physics_ok"],
+        num_actions=jnp.int32(0), no_change_count=jnp.int32(0),
+        episode_return=zero, info=info)
+
+  def _park_outside(self, data, active):
+    """Deactivates and parks slots that are no longer over the workspace."""
+    still = active & scene_lib.object_active(self.layout, data)
+    leaving = active & ~still
+    pos, quat = scene_lib.object_poses(self.layout, data)
+    park_pos = jnp.asarray(self.layout.park_pos, data.qpos.dtype)
+    park_quat = jnp.asarray(self.layout.park_quat, data.qpos.dtype)
+    pos = jnp.where(leaving[:, None], park_pos, pos)
+    quat = jnp.where(leaving[:, None], park_quat, quat)
+    qpos = data.qpos.at[self.layout.slot_pos_index()].set(pos)
+    qpos = qpos.at[self.layout.slot_quat_index()].set(quat)
+    dof = self.layout.slot_dof_index()
+    qvel = data.qvel.at[dof].set(jnp.where(leaving[:, None], 0.0, data.qvel[dof]))
+    return data.replace(qpos=qpos, qvel=qvel), still
+
+  # -- step ----------------------------------------------------------------
+
+  def action_position(self, obs: Observation, action: Action) -> jax.Array:
+    """World [x, y, local surface z] of an action's pixel."""
+    res = self.heightmap_size
+    row = jnp.clip(jnp.asarray(action.row, jnp.int32), 0, res - 1)
+    col = jnp.clip(jnp.asarray(action.col, jnp.int32), 0, res - 1)
+    x, y = heightmap_lib.pixel_to_world(row, col, self.config.heightmap)
+    grasp_z = obs.depth[row, col]
+    r = self.config.push_surface_radius
+    padded = jnp.pad(obs.depth, r)
+    patch = jax.lax.dynamic_slice(padded, (row, col), (2 * r + 1, 2 * r + 1))
+    push_z = patch.max()
+    z = jnp.where(jnp.asarray(action.primitive) == primitives_lib.GRASP,
+                  grasp_z, push_z)
+    return jnp.stack([x, y, z]).astype(jnp.float32)
+
+  def step(self, state: EnvState, action: Action, rng: jax.Array = None,
+           reward_weights: rewards_lib.RewardWeights | None = None) -> EnvState:
+    """Executes one primitive by physics and returns the next state."""
+    del rng  # the physics is deterministic; kept for a uniform agent API
+    if reward_weights is None:
+      reward_weights = self.default_reward_weights()
+    cfg = self.config
+    angle = (jnp.asarray(action.rotation, jnp.float32)
+             * (2 * jnp.pi / self.num_rotations))
+    position = self.action_position(state.obs, action)
+    data, outcome = self._execute(self.mjx_model, state.data, action.primitive,
+                                  position, angle)
+    data, active = self._park_outside(data, state.active)
+    target_grasped = outcome.grasp_success & (outcome.lifted_slot
+                                              == state.target_slot)
+    obs = self.render(data, state.slot_rgb, active, state.target_slot)
+    reward, flags = rewards_lib.compute_reward(
+        state.obs, obs, action, outcome.grasp_success, target_grasped,
+        reward_weights, cfg.reward)
+
+    changed = flags["scene_changed"] | outcome.grasp_success
+    no_change = jnp.where(changed, 0, state.no_change_count + 1)
+    num_actions = state.num_actions + 1
+    target_lost = ~active[state.target_slot] & ~target_grasped
+    physics_ok = outcome.physics_ok & _finite(data)
+    done = (target_grasped | target_lost | ~jnp.any(active)
+            | (no_change >= cfg.max_no_change)
+            | (num_actions >= cfg.max_actions) | ~physics_ok)
+    episode_return = state.episode_return + reward
+
+    info = {k: jnp.asarray(flags[k], jnp.float32)
+            for k in INFO_FLAGS if k in flags}
+    info.update(
+        grasp_success=jnp.asarray(outcome.grasp_success, jnp.float32),
+        target_lost=jnp.asarray(target_lost, jnp.float32),
+        physics_ok=physics_ok, num_actions=num_actions,
+        episode_return=episode_return, no_change_count=no_change)
+    return EnvState(
+        data=data, obs=obs, active=active, target_slot=state.target_slot,
+        slot_rgb=state.slot_rgb, reward=reward, done=done,
+        num_actions=num_actions, no_change_count=no_change,
+        episode_return=episode_return, info=info)
+
+
+def _finite(data: mjx.Data) -> jax.Array:
+  return jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+
+
+@functools.cache
+def cached_env(config: EnvConfig) -> PushGraspEnv:
+  """One env per config per process (building + put_model costs seconds)."""
+  return PushGraspEnv(config)

@@ -1,0 +1,455 @@
+"""The push-grasp scene: table, UR5 + gripper, and a fixed pool of object slots.
+
+`build_model(cfg)` writes one MJCF model holding every slot of
+``cfg.object_pool`` as a free body. A scene uses a subset of the slots; the
+others are *parked*: resting upright on the table in a row beyond the
+workspace's +x edge, spaced so they never touch each other or the arm. Parked
+objects are still simulated (MJX has no sleeping), but they sit still.
+
+Contacts (bitmasks, see `robot.py`): objects collide with the table, each other
+and the finger pads; the pads also touch the table; nothing else collides
+(arm links, palm and finger links are visual). That keeps MJX's all-pairs
+collision cost low.
+
+Pure helpers below edit `mjx.Data` for one scene and vmap over batches.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mjx_grasp.push_grasp import ik, objects, robot
+
+_PARK_X_MARGIN = 0.3  # parked row: this far beyond the workspace's +x edge (m)
+_PARK_SPACING = 0.16  # > the largest shape diagonal in the x-y plane (m)
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+  """Static settings of the push-grasp world.
+
+  Attributes:
+    workspace_size: side S of the square workspace centred on the origin (m).
+    object_pool: shape names, one free body (slot) each; repeat a name for
+      several copies. Default: one slot per shape of the VPG/GIT block set.
+    base_pos: world position of the UR5 base, on the workspace's -x side.
+    timestep: physics step (s).
+    iterations, ls_iterations: Newton solver iterations / line-search steps.
+    cone: friction cone, "elliptic" or "pyramidal". Elliptic with impratio 1
+      holds grasps (platform.md); pyramidal lets pads sink into objects.
+    impratio: frictional-to-normal constraint impedance ratio.
+    object_friction, table_friction: sliding friction coefficients.
+    solref, solimp: contact softness of objects and table (stiff set).
+    drop_half_extent: `sample_drop_poses` places objects with |x|, |y| below
+      this (m): the central part of the workspace.
+    drop_clearance: lowest dropped object's bottom height (m); the others are
+      stacked above it in random order with ``drop_gap`` between them.
+    robot: actuation / gripper settings.
+  """
+
+  workspace_size: float = 0.448
+  object_pool: tuple[str, ...] = objects.SHAPES
+  base_pos: tuple[float, float, float] = (-0.52, 0.0, 0.0)
+  timestep: float = 0.002
+  iterations: int = 5
+  ls_iterations: int = 6
+  cone: str = "elliptic"
+  impratio: float = 1.0
+  object_friction: float = 1.0
+  table_friction: float = 1.0
+  solref: str = "0.01 1"
+  solimp: str = "0.95 0.99 0.001"
+  drop_half_extent: float = 0.1
+  drop_clearance: float = 0.01
+  drop_gap: float = 0.01
+  robot: robot.RobotConfig = robot.RobotConfig()
+
+  def __post_init__(self):
+    if not self.workspace_size > 0:
+      raise ValueError(f"SceneConfig.workspace_size must be > 0 m, got "
+                       f"{self.workspace_size}")
+    if isinstance(self.object_pool, str) or not self.object_pool:
+      raise ValueError(
+          "SceneConfig.object_pool must be a non-empty tuple of shape names, "
+          f"e.g. {objects.SHAPES}; got {self.object_pool!r}")
+    for name in self.object_pool:
+      objects.shape_parts(name)  # raises ValueError naming the valid shapes
+    if self.cone not in ("elliptic", "pyramidal"):
+      raise ValueError(f"SceneConfig.cone must be 'elliptic' or 'pyramidal', "
+                       f"got {self.cone!r}")
+    if self.base_pos[0] > -self.workspace_size / 2:
+      raise ValueError(
+          f"SceneConfig.base_pos {self.base_pos} must lie on the workspace's -x "
+          f"side (x < {-self.workspace_size / 2})")
+    if not 0 < self.drop_half_extent <= self.workspace_size / 2:
+      raise ValueError("SceneConfig.drop_half_extent must be in (0, S/2]")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneLayout:
+  """Static addresses into the model (hashable: usable as a static argument).
+
+  Attributes:
+    arm_qpos_adr, arm_dof_adr: (6,) qpos / qvel addresses of the UR5 joints.
+    finger_qpos_adr, finger_dof_adr: (2,) same for the finger slides.
+    arm_actuators, finger_actuators: actuator (ctrl) indices.
+    slot_shapes: shape name per slot.
+    slot_qpos_adr, slot_dof_adr: first qpos (7 wide) / qvel (6 wide) address
+      of each slot's free joint.
+    slot_body_ids: body id per slot.
+    slot_geom_ids: geom ids per slot (one per convex part).
+    slot_rest_z: origin height of each shape resting upright on the table.
+    park_pos, park_quat: parked pose per slot.
+    pad_geom_ids: (left, right) finger pad geoms.
+    table_geom_id: the table plane.
+    tool_site_id: the site between the pads (tool frame).
+    base_pos: UR5 base position (world).
+    tool_length: flange -> tool distance (m).
+    max_half_opening: finger stroke per side (m).
+    pad_half_height: half the pads' extent along the approach axis (m).
+    home_qpos: arm joint angles at home (out of the camera's view).
+    workspace_size: S (m).
+  """
+
+  arm_qpos_adr: tuple[int, ...]
+  arm_dof_adr: tuple[int, ...]
+  finger_qpos_adr: tuple[int, ...]
+  finger_dof_adr: tuple[int, ...]
+  arm_actuators: tuple[int, ...]
+  finger_actuators: tuple[int, ...]
+  slot_shapes: tuple[str, ...]
+  slot_qpos_adr: tuple[int, ...]
+  slot_dof_adr: tuple[int, ...]
+  slot_body_ids: tuple[int, ...]
+  slot_geom_ids: tuple[tuple[int, ...], ...]
+  slot_rest_z: tuple[float, ...]
+  park_pos: tuple[tuple[float, float, float], ...]
+  park_quat: tuple[tuple[float, float, float, float], ...]
+  pad_geom_ids: tuple[int, int]
+  table_geom_id: int
+  tool_site_id: int
+  base_pos: tuple[float, float, float]
+  tool_length: float
+  max_half_opening: float
+  pad_half_height: float
+  home_qpos: tuple[float, ...]
+  workspace_size: float
+
+  @property
+  def num_slots(self) -> int:
+    return len(self.slot_shapes)
+
+  def slot_pos_index(self) -> np.ndarray:
+    """(N, 3) qpos indices of the slots' positions."""
+    return np.asarray(self.slot_qpos_adr)[:, None] + np.arange(3)
+
+  def slot_quat_index(self) -> np.ndarray:
+    """(N, 4) qpos indices of the slots' quaternions."""
+    return np.asarray(self.slot_qpos_adr)[:, None] + 3 + np.arange(4)
+
+  def slot_dof_index(self) -> np.ndarray:
+    """(N, 6) qvel indices of the slots' free joints."""
+    return np.asarray(self.slot_dof_adr)[:, None] + np.arange(6)
+
+
+def _part_volume(part: objects.ConvexPart) -> float:
+  u, v = part.profile[:, 0], part.profile[:, 1]
+  area = 0.5 * abs(np.dot(u, np.roll(v, -1)) - np.dot(v, np.roll(u, -1)))
+  return area * 2 * part.half_length
+
+
+def _fmt(v) -> str:
+  return " ".join(f"{float(x):.8g}" for x in np.ravel(v))
+
+
+def _park_poses(cfg: SceneConfig):
+  n = len(cfg.object_pool)
+  x = cfg.workspace_size / 2 + _PARK_X_MARGIN
+  ys = (np.arange(n) - (n - 1) / 2) * _PARK_SPACING
+  pos = [(x, float(y), float(objects.shape_extents(s)[2] / 2))
+         for y, s in zip(ys, cfg.object_pool)]
+  quat = [(1.0, 0.0, 0.0, 0.0)] * n
+  return tuple(pos), tuple(quat)
+
+
+# Tool pose at home: above the robot base, well outside the workspace.
+_HOME_TOOL_OFFSET = (0.12, 0.0, 0.45)
+# A UR5 "elbow up, wrist down" posture reaching over the workspace (+x); the
+# home IK solution, and every primitive's IK, stay on its branch.
+REFERENCE_QPOS = (0.2, -1.8, -1.9, -1.0, 1.5708, 0.0)
+
+
+def _model_xml(cfg: SceneConfig, park_pos, park_quat) -> str:
+  assets, bodies = [], []
+  meshes_done = set()
+  obj_class = (f'contype="{robot.OBJECT_BIT}" '
+               f'conaffinity="{robot.TABLE_BIT | robot.OBJECT_BIT | robot.PAD_BIT}" '
+               f'condim="3" friction="{cfg.object_friction} 0.005 0.0001" '
+               f'solref="{cfg.solref}" solimp="{cfg.solimp}"')
+  for i, shape in enumerate(cfg.object_pool):
+    parts = objects.shape_parts(shape)
+    mass = objects.shape_mass(shape)
+    total = sum(_part_volume(p) for p in parts)
+    geoms = []
+    for j, part in enumerate(parts):
+      part_mass = mass * _part_volume(part) / total
+      if part.is_box:
+        geoms.append(
+            f'<geom name="slot{i}_part{j}" type="box" '
+            f'size="{_fmt(part.box_half_size)}" pos="{_fmt(part.box_center)}" '
+            f'mass="{part_mass:.8g}" material="object_mat" {obj_class}/>')
+      else:
+        mesh = f"{shape}_part{j}"
+        if mesh not in meshes_done:
+          meshes_done.add(mesh)
+          assets.append(f'<mesh name="{mesh}" vertex="{_fmt(part.vertices)}"/>')
+        geoms.append(
+            f'<geom name="slot{i}_part{j}" type="mesh" mesh="{mesh}" '
+            f'mass="{part_mass:.8g}" material="object_mat" {obj_class}/>')
+    bodies.append(
+        f'<body name="slot{i}" pos="{_fmt(park_pos[i])}" '
+        f'quat="{_fmt(park_quat[i])}">\n  <freejoint name="slot{i}_joint"/>\n  '
+        + "\n  ".join(geoms) + "\n</body>")
+  rc = cfg.robot
+  return f"""<mujoco model="ur5_push_grasp">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="{cfg.cone}"
+          impratio="{cfg.impratio}" solver="Newton" iterations="{cfg.iterations}"
+          ls_iterations="{cfg.ls_iterations}"/>
+  <default>{robot.robot_default_xml(rc)}
+  </default>
+  <asset>
+    <material name="table_mat" rgba="0.45 0.45 0.45 1"/>
+    <material name="object_mat" rgba="0.8 0.3 0.2 1"/>
+    {"".join(assets)}
+  </asset>
+  <worldbody>
+    <light pos="0 0 2" dir="0 0 -1" directional="true"/>
+    <geom name="table" type="plane" size="2 2 0.05" material="table_mat"
+          contype="{robot.TABLE_BIT}" conaffinity="0" condim="3"
+          friction="{cfg.table_friction} 0.005 0.0001" solref="{cfg.solref}"
+          solimp="{cfg.solimp}"/>
+    {robot.robot_body_xml(cfg.base_pos, rc)}
+    {chr(10).join(bodies)}
+  </worldbody>
+  <actuator>
+    {robot.robot_actuator_xml(rc)}
+  </actuator>
+</mujoco>"""
+
+
+def build_model(cfg: SceneConfig = SceneConfig()
+                ) -> tuple[mujoco.MjModel, SceneLayout]:
+  """Compiles the scene; every slot starts parked and the arm at home.
+
+  Returns:
+    (model, layout). ``model.qpos0`` has every slot parked but the arm at
+    its DH zero; start from `initial_data` (MJX) or `home_qpos_numpy`.
+  """
+  park_pos, park_quat = _park_poses(cfg)
+  model = mujoco.MjModel.from_xml_string(_model_xml(cfg, park_pos, park_quat))
+  jnt = lambda name: model.joint(name)
+  arm_q = tuple(int(jnt(j).qposadr[0]) for j in robot.ARM_JOINTS)
+  arm_v = tuple(int(jnt(j).dofadr[0]) for j in robot.ARM_JOINTS)
+  fin_q = tuple(int(jnt(j).qposadr[0]) for j in robot.FINGER_JOINTS)
+  fin_v = tuple(int(jnt(j).dofadr[0]) for j in robot.FINGER_JOINTS)
+  n = len(cfg.object_pool)
+  g = cfg.robot.gripper
+  home_world = ik.top_down_pose(
+      np.asarray(cfg.base_pos) + np.asarray(_HOME_TOOL_OFFSET), 0.0)
+  home, ok = ik.inverse_kinematics(
+      ik.world_to_base(home_world, cfg.base_pos), jnp.asarray(REFERENCE_QPOS),
+      g.tool_length)
+  if not bool(ok):
+    raise ValueError(f"home pose unreachable from base {cfg.base_pos}")
+  home = tuple(float(x) for x in np.asarray(home))
+  layout = SceneLayout(
+      arm_qpos_adr=arm_q, arm_dof_adr=arm_v,
+      finger_qpos_adr=fin_q, finger_dof_adr=fin_v,
+      arm_actuators=tuple(
+          int(model.actuator(f"{j}_servo").id) for j in robot.ARM_JOINTS),
+      finger_actuators=tuple(
+          int(model.actuator(f"{j}_servo").id) for j in robot.FINGER_JOINTS),
+      slot_shapes=tuple(cfg.object_pool),
+      slot_qpos_adr=tuple(int(jnt(f"slot{i}_joint").qposadr[0]) for i in range(n)),
+      slot_dof_adr=tuple(int(jnt(f"slot{i}_joint").dofadr[0]) for i in range(n)),
+      slot_body_ids=tuple(int(model.body(f"slot{i}").id) for i in range(n)),
+      slot_geom_ids=tuple(
+          tuple(int(model.geom(f"slot{i}_part{j}").id)
+                for j in range(len(objects.shape_parts(s))))
+          for i, s in enumerate(cfg.object_pool)),
+      slot_rest_z=tuple(float(objects.shape_extents(s)[2] / 2)
+                        for s in cfg.object_pool),
+      park_pos=park_pos, park_quat=park_quat,
+      pad_geom_ids=tuple(int(model.geom(f"{j}_pad").id)
+                         for j in robot.FINGER_JOINTS),
+      table_geom_id=int(model.geom("table").id),
+      tool_site_id=int(model.site("tool").id),
+      base_pos=tuple(float(x) for x in cfg.base_pos),
+      tool_length=g.tool_length,
+      max_half_opening=g.max_half_opening,
+      pad_half_height=g.pad_half_height,
+      home_qpos=home,
+      workspace_size=cfg.workspace_size,
+  )
+  # model.qpos0 stays all-zero for the robot: MuJoCo measures hinge angles
+  # relative to qpos0, so editing it would silently change the kinematics.
+  # `initial_data` / `home_arm` put the arm at home instead.
+  return model, layout
+
+
+def home_qpos_numpy(model: mujoco.MjModel, layout: SceneLayout) -> np.ndarray:
+  """(nq,) qpos with the arm at home, gripper open, slots parked (for MjData)."""
+  qpos = np.array(model.qpos0)
+  qpos[np.asarray(layout.arm_qpos_adr)] = layout.home_qpos
+  qpos[np.asarray(layout.finger_qpos_adr)] = layout.max_half_opening
+  return qpos
+
+
+def initial_data(model: mujoco.MjModel, layout: SceneLayout) -> mjx.Data:
+  """`mjx.Data` at home with all slots parked and actuators holding still."""
+  data = mjx.make_data(model)
+  data = data.replace(qpos=jnp.asarray(model.qpos0, data.qpos.dtype))
+  return home_arm(layout, data)
+
+
+def home_arm(layout: SceneLayout, data: mjx.Data) -> mjx.Data:
+  """Arm at home (out of the camera's view), gripper open, robot at rest.
+
+  The arm moves in free space above the table, so placing it directly saves
+  simulating the return trip. Objects are untouched.
+  """
+  arm_q, fin_q = np.asarray(layout.arm_qpos_adr), np.asarray(layout.finger_qpos_adr)
+  home = jnp.asarray(layout.home_qpos, data.qpos.dtype)
+  qpos = data.qpos.at[arm_q].set(home).at[fin_q].set(layout.max_half_opening)
+  dofs = np.asarray(layout.arm_dof_adr + layout.finger_dof_adr)
+  qvel = data.qvel.at[dofs].set(0.0)
+  ctrl = data.ctrl.at[np.asarray(layout.arm_actuators)].set(home)
+  ctrl = ctrl.at[np.asarray(layout.finger_actuators)].set(layout.max_half_opening)
+  return data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
+
+
+def _normalise(quat):
+  return quat / jnp.linalg.norm(quat, axis=-1, keepdims=True)
+
+
+def set_object_poses(layout: SceneLayout, data: mjx.Data, slot_pos: jax.Array,
+                     slot_quat: jax.Array, active: jax.Array) -> mjx.Data:
+  """Places active slots at the given poses and parks the others.
+
+  Args:
+    layout: scene layout.
+    data: one scene's data.
+    slot_pos: (N, 3) positions (world, shape-frame origin).
+    slot_quat: (N, 4) orientations (w, x, y, z); normalised here.
+    active: (N,) bool.
+
+  Returns:
+    Data with those poses and zero object velocities.
+  """
+  n = layout.num_slots
+  slot_pos, slot_quat = jnp.asarray(slot_pos), jnp.asarray(slot_quat)
+  active = jnp.asarray(active, bool)
+  if slot_pos.shape != (n, 3) or slot_quat.shape != (n, 4) or active.shape != (n,):
+    raise ValueError(
+        f"set_object_poses expects slot_pos (N, 3), slot_quat (N, 4) and active "
+        f"(N,) with N = {n} slots; got {slot_pos.shape}, {slot_quat.shape}, "
+        f"{active.shape}")
+  park_pos = jnp.asarray(layout.park_pos, data.qpos.dtype)
+  park_quat = jnp.asarray(layout.park_quat, data.qpos.dtype)
+  pos = jnp.where(active[:, None], slot_pos, park_pos)
+  quat = jnp.where(active[:, None], _normalise(slot_quat), park_quat)
+  qpos = data.qpos.at[layout.slot_pos_index()].set(pos.astype(data.qpos.dtype))
+  qpos = qpos.at[layout.slot_quat_index()].set(quat.astype(data.qpos.dtype))
+  qvel = data.qvel.at[layout.slot_dof_index()].set(0.0)
+  return data.replace(qpos=qpos, qvel=qvel)
+
+
+def park_object(layout: SceneLayout, data: mjx.Data, slot: jax.Array
+                ) -> mjx.Data:
+  """Parks one slot (traced index allowed); ``slot < 0`` leaves data as is."""
+  slot = jnp.asarray(slot, jnp.int32)
+  do = slot >= 0
+  s = jnp.clip(slot, 0, layout.num_slots - 1)
+  pos_idx = jnp.asarray(layout.slot_pos_index())[s]
+  quat_idx = jnp.asarray(layout.slot_quat_index())[s]
+  dof_idx = jnp.asarray(layout.slot_dof_index())[s]
+  park_pos = jnp.asarray(layout.park_pos, data.qpos.dtype)[s]
+  park_quat = jnp.asarray(layout.park_quat, data.qpos.dtype)[s]
+  qpos = data.qpos.at[pos_idx].set(jnp.where(do, park_pos, data.qpos[pos_idx]))
+  qpos = qpos.at[quat_idx].set(jnp.where(do, park_quat, data.qpos[quat_idx]))
+  qvel = data.qvel.at[dof_idx].set(jnp.where(do, 0.0, data.qvel[dof_idx]))
+  return data.replace(qpos=qpos, qvel=qvel)
+
+
+def object_poses(layout: SceneLayout, data: mjx.Data
+                 ) -> tuple[jax.Array, jax.Array]:
+  """(pos (N, 3), quat (N, 4)) of every slot, read from qpos."""
+  return (data.qpos[layout.slot_pos_index()],
+          data.qpos[layout.slot_quat_index()])
+
+
+def object_active(layout: SceneLayout, data: mjx.Data,
+                  tolerance: float = 0.05) -> jax.Array:
+  """(N,) bool: slots whose origin lies over the workspace (not parked)."""
+  pos, _ = object_poses(layout, data)
+  half = layout.workspace_size / 2 + tolerance
+  return jnp.all(jnp.abs(pos[:, :2]) <= half, axis=1)
+
+
+def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int) -> mjx.Data:
+  """Steps physics ``num_steps`` times (a `lax.scan`; static length)."""
+  if int(num_steps) < 0:
+    raise ValueError(f"settle: num_steps must be >= 0, got {num_steps}")
+
+  def body(d, _):
+    return mjx.step(mjx_model, d), None
+
+  data, _ = jax.lax.scan(body, data, None, length=int(num_steps))
+  return data
+
+
+def yaw_quat(yaw: jax.Array) -> jax.Array:
+  """Quaternion (w, x, y, z) of a rotation by ``yaw`` about world z."""
+  half = 0.5 * jnp.asarray(yaw)
+  zero = jnp.zeros_like(half)
+  return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
+
+
+def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
+                      ) -> tuple[jax.Array, jax.Array, jax.Array]:
+  """Random drop poses for ``num_objects`` random slots of the pool.
+
+  Chosen slots get a random x, y in the central square (|x|, |y| <
+  ``cfg.drop_half_extent``), a random yaw, upright, and are stacked in random
+  order with ``cfg.drop_gap`` between them so no two start overlapping;
+  settling then lets them fall into a pile.
+
+  Args:
+    rng: PRNG key.
+    cfg: scene settings.
+    num_objects: how many slots to use (may be traced); clipped to the pool.
+
+  Returns:
+    (slot_pos (N, 3), slot_quat (N, 4), active (N,) bool), ready for
+    `set_object_poses`.
+  """
+  n = len(cfg.object_pool)
+  k_pick, k_xy, k_yaw = jax.random.split(rng, 3)
+  rank = jnp.argsort(jax.random.permutation(k_pick, n))  # rank of each slot
+  active = rank < jnp.clip(num_objects, 0, n)
+  half = cfg.drop_half_extent
+  xy = jax.random.uniform(k_xy, (n, 2), minval=-half, maxval=half)
+  yaw = jax.random.uniform(k_yaw, (n,), minval=0.0, maxval=2 * jnp.pi)
+  height = jnp.asarray([objects.shape_extents(s)[2] for s in cfg.object_pool])
+  below = (rank[None, :] < rank[:, None]) & active[None, :]
+  z = (cfg.drop_clearance + below.astype(height.dtype) @ (height + cfg.drop_gap)
+       + height / 2)
+  pos = jnp.concatenate([xy, z[:, None]], axis=1)
+  return pos, yaw_quat(yaw), active

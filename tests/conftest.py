@@ -1,0 +1,41 @@
+"""Shared, session-scoped fixtures: MJX compiles cost 10-60 s on CPU, so every
+test that needs a compiled scene or primitive reuses these."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import pytest
+from mujoco import mjx
+
+from mjx_grasp.push_grasp import primitives, scene
+
+
+@pytest.fixture(scope="session")
+def cube_scene():
+  """(SceneConfig, MjModel, SceneLayout, mjx.Model) with one cube slot."""
+  cfg = scene.SceneConfig(object_pool=("cube",))
+  model, layout = scene.build_model(cfg)
+  return cfg, model, layout, mjx.put_model(model)
+
+
+@pytest.fixture(scope="session")
+def cube_primitive(cube_scene):
+  """Jitted single-scene and batched runners of one primitive on the cube scene.
+
+  ``run(primitive_id, cube_pos (3,), cube_yaw, active, position (3,), angle)``
+  places the cube (at rest height, no settling, so only one scan compiles),
+  executes the primitive and returns (data_before, data_after, outcome).
+  """
+  _, model, layout, mjx_model = cube_scene
+  execute = primitives.make_execute(layout, primitives.PrimitiveConfig())
+
+  def run(primitive_id, cube_pos, cube_yaw, active, position, angle):
+    data = scene.initial_data(model, layout)
+    data = scene.set_object_poses(layout, data, cube_pos[None],
+                                  scene.yaw_quat(cube_yaw)[None],
+                                  jnp.reshape(active, (1,)))
+    after, outcome = execute(mjx_model, data, primitive_id, position, angle)
+    return data, after, outcome
+
+  return jax.jit(run), jax.jit(jax.vmap(run))

@@ -1,0 +1,222 @@
+"""Ball catching: physics against closed forms, torque limits, input code, BPTT gradients, learning, seeds, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_grasp.agents import actor_critic as ac
+from mjx_grasp.ball_catch.encoding import LocalisedCodeConfig, localise, unit_centres
+from mjx_grasp.ball_catch.env import CatchEnv, CatchEnvConfig, CatchParams, apex_height, flight_time
+from networks.recurrent import ElmanActorCritic
+
+
+@pytest.fixture(scope="module")
+def fine_env():
+  """One simulation step per control step, to resolve the flight at 0.01 s."""
+  return CatchEnv(CatchEnvConfig(control_period=1))
+
+
+def test_ballistic_flight_matches_closed_form(fine_env):
+  env = fine_env
+  landing, start = 12.0, 1.5
+  steps = 650
+
+  @jax.jit
+  def fly():
+    def body(s, _):
+      s = env.step(s, 0.0)
+      return s, (*env.ball_xz(s), s.done)
+    s0 = env.reset_to(start, landing, 0.0)
+    return jax.lax.scan(body, s0, None, length=steps)
+
+  final, (x, z, done) = jax.device_get(fly())
+  dt = env.cfg.timestep
+  t_flight = flight_time(landing)
+  z_apex = apex_height(landing)
+  assert 5.9 < t_flight < 6.1 and 43.0 < z_apex < 45.0  # the spec's ~6 s and ~44 m
+  # Semi-implicit Euler lags the exact parabola by g dt t / 2 (< 0.3 m here): that is the tolerance.
+  assert abs(z.max() - z_apex) <= 0.5 * 9.8 * dt * t_flight / 2 + 1e-3
+  landed_at = (np.argmax(done) + 1) * dt
+  assert abs(landed_at - t_flight) <= 2 * dt
+  assert abs(float(x[np.argmax(done)]) - landing) < 0.05  # lands where aimed (to one step of travel)
+  # No torque, no force: the robot stays where it started and its landing position is latched there.
+  assert abs(float(final.robot_x_at_landing) - (env.cfg.start_origin + start)) < 1e-4
+
+
+def test_config_errors_name_the_fix():
+  with pytest.raises(ValueError, match="force_mode"):
+    CatchEnvConfig(force_mode="wind")
+  with pytest.raises(ValueError, match="max_control_steps"):
+    CatchEnvConfig(max_control_steps=10)
+  with pytest.raises(ValueError, match="out of reach"):
+    CatchEnvConfig(landing_range=(8.0, 100.0))
+
+
+def test_torque_limits_hold(fine_env):
+  env = fine_env
+  r, m = env.cfg.wheel_radius, env.cfg.robot_mass
+
+  @jax.jit
+  def push(torque, external):
+    s = env.reset_to(0.0, 12.0, external)
+    def body(s, _):
+      return env.step(s, torque), None
+    s, _ = jax.lax.scan(body, s, None, length=50)
+    return s.applied_torque, s.data.qfrc_actuator[env.ROBOT], s.data.qvel[env.ROBOT]
+
+  for cmd in (5.0, -7.0, 0.3):
+    applied, force, v = jax.device_get(push(cmd, 0.0))
+    expected = float(np.clip(cmd, -1.0, 1.0))
+    assert applied == pytest.approx(expected)
+    assert force == pytest.approx(expected / r, rel=1e-5)  # force on the robot = torque / wheel radius
+    # 0.5 s from rest: (drive - resistance) / m * t, resistance 0.1 Nm opposing the motion.
+    net = (expected - math.copysign(env.cfg.resistance_torque, expected)) / r
+    assert v == pytest.approx(net / m * 0.5, rel=0.05)  # 5 %: the tanh ramp of the resistance near v = 0
+  # The external torque is a wheel torque too: 0.5 Nm alone moves the robot like a 0.5 Nm motor command.
+  _, _, v_ext = jax.device_get(push(0.0, 0.5))
+  assert v_ext == pytest.approx((0.5 - 0.1) / r / m * 0.5, rel=0.03)
+  # The agent's mapping from the sigmoid output (+ any noise) never leaves the limit.
+  a = jnp.linspace(0.0, 1.0, 11)
+  for rnd in (-3.0, 0.0, 3.0):
+    t = ac.torque_from_actor(a, rnd, 1.0)
+    assert float(jnp.max(jnp.abs(t))) <= 1.0
+  assert float(ac.torque_from_actor(0.5, 0.0, 1.0)) == 0.0
+
+
+def test_localised_code_peaks_at_the_right_unit():
+  cfg = LocalisedCodeConfig()
+  for signal, (lo, hi) in enumerate(cfg.ranges):
+    centres = np.asarray(unit_centres(lo, hi, cfg.units_per_signal))
+    for k in (0, 3, 11, 19):
+      values = np.array([(lo + hi) / 2, (lo + hi) / 2], np.float32)
+      toward = 1 if k < 19 else -1  # the neighbour the value leans to
+      values[signal] = centres[k] + toward * 0.2 * (centres[1] - centres[0])  # nearer unit k than k +- 1
+      code = np.asarray(localise(values, cfg))
+      part = code[signal * 20:(signal + 1) * 20]
+      assert int(np.argmax(part)) == k
+      assert part[k] > 0.9 and 0.3 < part[k + toward] < part[k]  # overlapping neighbours respond
+  below = np.asarray(localise(np.array([-100.0, 100.0]), cfg))
+  assert np.argmax(below[:20]) == 0 and np.argmax(below[20:]) == 19  # out of range -> edge units
+  with pytest.raises(ValueError, match="signals"):
+    localise(np.zeros(3), cfg)
+
+
+def _tiny_problem(recurrent=True):
+  net = ElmanActorCritic(hidden=3, recurrent=recurrent)
+  params = net.init(jax.random.PRNGKey(1), net.initial_hidden(), jnp.zeros((2,)))
+  k = jax.random.split(jax.random.PRNGKey(2), 4)
+  T, B = 5, 2
+  signals = jnp.stack([jax.random.uniform(k[0], (T + 1, B), minval=-10, maxval=10),
+                       jax.random.uniform(k[1], (T + 1, B), minval=0, maxval=40)], -1)
+  lands = jnp.zeros((T, B), bool).at[T - 1].set(True)
+  traj = ac.Trajectory(signals=signals, rnd=jax.random.uniform(k[2], (T, B), minval=-0.5, maxval=0.5),
+                       reward=jax.random.uniform(k[3], (T, B)) * 0.09, active=jnp.ones((T, B), bool), lands=lands,
+                       value=None, actor=None, torque=None, robot_x=None, ball_x=None, ball_z=None, final=None)
+  return net, params, traj
+
+
+def test_bptt_gradient_matches_finite_differences():
+  net, params, traj = _tiny_problem()
+  gamma, alpha = 0.9, 3.0
+  grads, _ = jax.grad(lambda p: ac.actor_critic_loss(net, p, traj, gamma, alpha), has_aux=True)(params)
+  # The rule's targets are fixed at the current weights; finite differences must hold them fixed too.
+  values0, actors0 = ac.unroll(net, params, traj.signals)
+  v_tgt, a_tgt, _ = ac.td_targets(values0, actors0, traj.reward, traj.rnd, traj.lands, gamma, alpha)
+
+  @jax.jit
+  def fixed_target_loss(p):
+    v, a = ac.unroll(net, p, traj.signals)
+    return jnp.mean(0.5 * jnp.sum((v_tgt - v[:-1]) ** 2 + (a_tgt - a[:-1]) ** 2, axis=0))
+
+  flat, unravel = jax.flatten_util.ravel_pytree(params)
+  g_flat, _ = jax.flatten_util.ravel_pytree(grads)
+  eps = 1e-2
+  rng = np.random.default_rng(0)
+  names = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(params)[0]]
+  assert any("context" in n for n in names)
+  for i in rng.choice(flat.size, size=12, replace=False):
+    e = jnp.zeros_like(flat).at[i].set(eps)
+    fd = (fixed_target_loss(unravel(flat + e)) - fixed_target_loss(unravel(flat - e))) / (2 * eps)
+    assert float(g_flat[i]) == pytest.approx(float(fd), rel=3e-2, abs=2e-5), f"parameter {i}"
+  # The gradient flows back through time: cutting it every step changes the context weights' gradient.
+  g_trunc, _ = jax.grad(lambda p: ac.actor_critic_loss(net, p, traj, gamma, alpha, truncation=1),
+                        has_aux=True)(params)
+  ctx = grads["params"]["context"]["kernel"]
+  assert float(jnp.max(jnp.abs(ctx))) > 0
+  assert not np.allclose(np.asarray(ctx), np.asarray(g_trunc["params"]["context"]["kernel"]))
+  # The feed-forward twin has no context weights at all.
+  ff, ff_params, _ = _tiny_problem(recurrent=False)
+  assert "context" not in ff_params["params"]
+
+
+def test_td_targets_are_the_papers_rule():
+  values = jnp.array([[0.2], [0.5], [0.4]])
+  actors = jnp.array([[0.6], [0.3], [0.1]])
+  reward = jnp.array([[0.05], [0.08]])
+  rnd = jnp.array([[0.1], [-0.2]])
+  lands = jnp.array([[False], [True]])
+  v_t, a_t, td = ac.td_targets(values, actors, reward, rnd, lands, 0.9, 2.0)
+  assert float(td[0, 0]) == pytest.approx(0.05 + 0.9 * 0.5 - 0.2)
+  assert float(v_t[0, 0]) == pytest.approx(0.05 + 0.9 * 0.5)
+  assert float(a_t[0, 0]) == pytest.approx(0.6 + 2.0 * float(td[0, 0]) * 0.1)
+  # Landing step: absorbing, reward held: V_target = r / (1 - gamma).
+  assert float(v_t[1, 0]) == pytest.approx(0.08 / 0.1)
+  assert float(ac.noise_scale(ac.TrainConfig(), 0.0)) == pytest.approx(2.0)
+  assert float(ac.noise_scale(ac.TrainConfig(), 1e6)) == pytest.approx(0.01, rel=1e-4)
+  assert float(ac.noise_scale(ac.TrainConfig(), 5e5)) == pytest.approx(2 * math.sqrt(0.005), rel=1e-4)
+
+
+@pytest.fixture(scope="module")
+def short_training():
+  """Two seeds trained in one vmapped compiled call."""
+  cfg = ac.TrainConfig(env=CatchEnvConfig(control_period=20), num_envs=16, num_iterations=120,
+                       noise_decay_steps=1e5)
+  train = ac.make_train(cfg)
+  hp = ac.HParams(lr=3e-3)
+  state, metrics = jax.jit(jax.vmap(train, in_axes=(0, None)))(jax.vmap(jax.random.PRNGKey)(jnp.arange(2)), hp)
+  return jax.device_get((state, metrics))
+
+
+def test_short_training_raises_value_and_reward(short_training):
+  _, m = short_training
+  for seed in range(2):
+    first = slice(0, 20)
+    last = slice(-20, None)
+    assert m["value"][seed, last].mean() > m["value"][seed, first].mean() + 0.05
+    assert m["reward"][seed, last].mean() > m["reward"][seed, first].mean() * 1.05
+
+
+def test_vmapped_seeds_differ(short_training):
+  state, m = short_training
+  k0 = np.asarray(state.params["params"]["input"]["kernel"])
+  assert not np.allclose(k0[0], k0[1])
+  assert not np.allclose(m["reward"][0], m["reward"][1])
+
+
+def test_cli_smoke_train_and_evaluate(tmp_path):
+  from experiments import catch
+
+  with pytest.raises(ValueError, match="not a setting"):
+    catch.parse_overrides(["learning_rate=0.1"])
+  with pytest.raises(ValueError, match="unknown"):
+    catch.make_settings("nope")
+  out = tmp_path / "run"
+  assert catch.main(["train", "--config", "smoke", "--out", str(out)]) == 0
+  lines = (out / "metrics.jsonl").read_text().splitlines()
+  assert len(lines) == catch.CONFIGS["smoke"]["num_iterations"]
+  assert (out / "trajectories_none.png").stat().st_size > 1000
+  res = tmp_path / "eval.json"
+  assert catch.main(["evaluate", "--checkpoint", str(out), "--out", str(res), "--force", "constant"]) == 0
+  payload = json.loads(res.read_text())
+  for key in ("catch_rate", "mean_abs_error_m", "by_start", "force", "network", "device"):
+    assert key in payload
+  assert payload["force"] == "constant" and set(payload["by_start"]) == {"-4", "-2", "+0", "+2", "+4"}
+  assert 0.0 <= payload["catch_rate"] <= 1.0
+  assert catch.main(["evaluate", "--checkpoint", str(tmp_path / "missing"), "--out", str(res)]) == 2

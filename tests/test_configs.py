@@ -1,0 +1,91 @@
+"""Named configs and --set overrides: bad values fail before any compile, naming the key."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from test_dqn import toy_run_config  # noqa: E402
+
+from experiments import configs  # noqa: E402
+
+
+def _override(*items, device_count=1):
+  cfg = configs.apply_overrides(toy_run_config(), configs.parse_overrides(list(items)))
+  configs.validate(cfg, device_count=device_count)
+  return cfg
+
+
+def test_dotted_keys_and_aliases_apply():
+  cfg = _override("hparams.learning_rate=3e-4", "gamma=0.7", "train.network.arch=tiny", "scenes=4",
+                  "train.replay.kind=uniform", "train.phases=((0, 1), (2, 3))", "train.grasping_only=true")
+  assert cfg.hparams.learning_rate == 3e-4 and cfg.hparams.gamma == 0.7 and cfg.train.num_scenes == 4
+  assert cfg.train.replay.kind == "uniform" and cfg.train.phases == ((0, 1), (2, 3)) and cfg.train.grasping_only
+
+
+@pytest.mark.parametrize("item, key", [
+    ("hparams.learnig_rate=1e-3", "learnig_rate"),
+    ("train.nope=1", "nope"),
+    ("lr=-1e-4", "hparams.learning_rate"),
+    ("hparams.epsilon_start=1.5", "hparams.epsilon_start"),
+    ("hparams.epsilon_end=-0.1", "hparams.epsilon_end"),
+    ("gamma=1.0", "hparams.gamma"),
+    ("scenes=2.5", "train.num_scenes"),
+    ("train.replay.kind=fifo", "train.replay.kind"),
+    ("train.network.arch=resnet7", "train.network.arch"),
+    ("train.target_network=sometimes", "target_network"),
+    ("train.iterations_per_chunk=3", "iterations_per_chunk"),
+    ("checkpoint_every=3", "checkpoint_every"),
+    ("train.network=3", "train.network"),
+])
+def test_bad_overrides_name_the_key(item, key):
+  with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+    _override(item)
+
+
+def test_batch_not_divisible_by_devices_fails_by_name():
+  with pytest.raises(ValueError, match="num_scenes=3"):
+    _override("scenes=3", device_count=2)
+  _override("scenes=4", device_count=2)
+
+
+def test_heightmap_smaller_than_network_stride_fails_by_name():
+  # resnet18 has stride 32; the toy world's 16 x 16 heightmap cannot carry it.
+  with pytest.raises(ValueError, match="heightmap"):
+    _override("train.network.arch=resnet18")
+
+
+def test_malformed_override_and_unknown_config():
+  with pytest.raises(ValueError, match="key=value"):
+    configs.parse_overrides(["lr"])
+  with pytest.raises(ValueError, match="unknown config"):
+    configs.get_config("nonexistent")
+
+
+def test_reward_weight_overrides():
+  from toy_world import ToyWorld
+
+  cfg = _override("hparams.reward_weights=(('target_grasp', 2.0),)")
+  hp = configs.make_hparams(cfg, ToyWorld())
+  assert float(hp.reward_weights["target_grasp"]) == 2.0
+  with pytest.raises(ValueError, match="unknown weight"):
+    configs.make_hparams(_override("hparams.reward_weights=(('bogus', 2.0),)"), ToyWorld())
+
+
+def test_named_configs_build_and_validate():
+  pytest.importorskip("mjx_grasp.push_grasp.env", reason="the MJX world (issue 2) has not landed yet")
+  for name in configs.CONFIGS:
+    cfg = configs.get_config(name, device_count=1)
+    assert cfg.name in (name, "ours")
+  smoke = configs.get_config("smoke")
+  assert smoke.train.num_scenes == 2 and configs._heightmap_size(smoke.train.env) <= 64
+  paper = configs.get_config("paper")
+  assert paper.train.network.arch == "resnet50" and paper.train.network.cam
+  assert configs._heightmap_size(paper.train.env) == 224 and paper.seed == 1234
+  assert paper.hparams.learning_rate == 1e-4 and paper.hparams.gamma == 0.5
+  assert configs.get_config("grasping_only").train.grasping_only
+  assert not configs.get_config("vpg_target").train.network.cam
+  assert configs.get_config("git").train.network.shared_trunk

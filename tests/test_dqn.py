@@ -1,0 +1,156 @@
+"""The compiled DQN loop on a trivial heightmap world (tests/toy_world.py) with the real tiny Q-network.
+
+The MJX world is exercised by the smoke test in test_train_cli.py; here the
+learner itself: finite updates, replay filling, auto-reset, vmapped seeds and a
+learning-rate sweep as one compiled call, sharding over 2 CPU devices, and the
+stop on a physics blow-up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from toy_world import ToyConfig, ToyWorld  # noqa: E402
+
+from experiments import configs, sweep, train  # noqa: E402
+from mjx_grasp.agents import dqn, replay  # noqa: E402
+from networks.q_maps import QNetConfig  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY_NET = QNetConfig(arch="tiny", base_width=4, norm_groups=4, cam_reduction=2)
+
+
+def toy_run_config(**train_kw) -> configs.RunConfig:
+  kw = dict(env=ToyConfig(), network=TINY_NET, num_scenes=2, num_iterations=4, iterations_per_chunk=2,
+            replay=replay.ReplayConfig(capacity=32), replay_batch=2, phases=((0, 2), (2, 4)))
+  kw.update(train_kw)
+  return configs.RunConfig(name="toy", train=dqn.TrainConfig(**kw), checkpoint_every=2, keep_checkpoints=2,
+                           eval_iterations=2, q_map_figures=1)
+
+
+@pytest.fixture(scope="module")
+def toy():
+  cfg = toy_run_config()
+  env = ToyWorld()
+  trainer = dqn.make_train(cfg.train, env=env)
+  return cfg, env, trainer, configs.make_hparams(cfg, env)
+
+
+def test_pure_pieces():
+  np.testing.assert_allclose(dqn.huber(jnp.array([0.5, -3.0]), 1.0), [0.125, 2.5])
+  hp = dqn.default_hparams({"w": 1.0})
+  np.testing.assert_allclose(dqn.epsilon_at(hp, jnp.int32(0)), 0.5)
+  np.testing.assert_allclose(dqn.epsilon_at(hp, jnp.int32(1000)), 0.5 * 0.9998**1000, rtol=1e-4)  # float32 decay
+  np.testing.assert_allclose(dqn.epsilon_at(hp, jnp.int32(100000)), 0.1)
+  phases = ((0, 3), (1250, 7))
+  assert int(dqn.num_objects_at(phases, jnp.int32(1249))) == 3 and int(dqn.num_objects_at(phases, jnp.int32(1250))) == 7
+
+
+def test_chunks_learn_with_finite_loss_and_fill_replay(toy):
+  cfg, env, trainer, hp = toy
+  state = trainer.init(jax.random.PRNGKey(0), hp)
+  p0 = jax.tree.map(np.asarray, state.params)
+  state, m1 = trainer.run_chunk(state, hp)
+  state, m2 = trainer.run_chunk(state, hp)
+  assert int(state.iteration) == 4
+  assert int(state.replay.size) == 4 * cfg.train.num_scenes  # B new transitions per iteration
+  for m in (m1, m2):
+    assert m["loss"].shape == (2,) and np.all(np.isfinite(m["loss"])) and np.all(m["loss"] > 0)
+    assert set(m) >= {"grasp_success", "target_success", "push_ratio", "epsilon", "predicted_q", "label"}
+  changed = jax.tree.map(lambda a, b: float(np.max(np.abs(np.asarray(b) - a))), p0, state.params)
+  assert max(jax.tree.leaves(changed)) > 0  # the update moved the parameters
+  assert not bool(state.failure.failed)
+  # Stored actions are the executed ones, in range.
+  stored = jax.device_get(state.replay.storage)
+  assert stored.rotation[:8].max() < 16 and stored.row[:8].max() < env.heightmap_size
+  assert np.all(np.isin(stored.primitive[:8], [0, 1]))
+
+
+def test_grasping_only_never_pushes():
+  cfg = toy_run_config(grasping_only=True, num_iterations=2)
+  env = ToyWorld()
+  trainer = dqn.make_train(cfg.train, env=env)
+  hp = configs.make_hparams(cfg, env)
+  # The env part alone (random actions) is cheap to compile and shows the action sampler's rule.
+  state = trainer.init(jax.random.PRNGKey(0), hp)
+  state, m = trainer.env_chunk(state, hp)
+  np.testing.assert_array_equal(m["push_ratio"], 0.0)
+  np.testing.assert_array_equal(np.asarray(state.action.primitive), 1)  # greedy choice at init: grasp map only
+
+
+def test_vmapped_seeds_differ_and_lr_sweep_is_one_call(toy, tmp_path):
+  cfg, env, _, _ = toy
+  summary = sweep.sweep(cfg, str(tmp_path), seeds=2, lrs=[1e-4, 1e-2], env=env, log=lambda s: None)
+  runs = summary["runs"]
+  assert len(runs) == 4 and all(r["finite"] for r in runs)
+  losses = {}
+  for r in runs:
+    rows = [json.loads(x) for x in open(tmp_path / f"run_{r['run']:03d}" / "metrics.jsonl")]
+    assert len(rows) == cfg.train.num_iterations
+    losses[(r["seed"], r["learning_rate"])] = [x["loss"] for x in rows]
+  seeds = sorted({s for s, _ in losses})
+  assert losses[(seeds[0], 1e-4)] != losses[(seeds[1], 1e-4)]  # seeds give different runs
+  assert losses[(seeds[0], 1e-4)] != losses[(seeds[0], 1e-2)]  # so do learning rates
+  assert (tmp_path / "summary.md").exists()
+
+
+class _BlowUpWorld(ToyWorld):
+  """The toy world whose physics reports a blow-up on the 3rd action of scene 1."""
+
+  def step(self, state, action, rng, reward_weights):
+    out = super().step(state, action, rng, reward_weights)
+    bad = (out.num_actions == 3) & (state.centres[0, 0] >= 0)
+    return out.replace(info={**out.info, "physics_ok": ~bad})
+
+
+def test_physics_blow_up_stops_with_iteration_and_scene_saved(tmp_path):
+  cfg = toy_run_config(env=ToyConfig(max_actions=50), num_iterations=6)
+  with pytest.raises(train.TrainingFailure, match=r"physics blow-up .*at iteration 2, scene 0"):
+    train.run(cfg, str(tmp_path), env=_BlowUpWorld(cfg.train.env), log=lambda s: None)
+  saved = np.load(tmp_path / "failure_scene.npz")
+  assert int(saved["iteration"]) == 2 and int(saved["reason"]) == 2
+  assert any("centres" in k for k in saved.files)
+
+
+SHARDED = r"""
+import os, sys
+sys.path.insert(0, 'tests')
+import jax
+assert jax.device_count() == 2, jax.devices()
+from test_dqn import toy_run_config
+from toy_world import ToyWorld
+from experiments import configs
+from mjx_grasp.agents import dqn
+cfg = toy_run_config(num_iterations=2)
+try:
+  configs.validate(toy_run_config(num_scenes=3))
+  raise SystemExit('B=3 on 2 devices was accepted')
+except ValueError as e:
+  assert 'num_scenes=3' in str(e), e
+env = ToyWorld()
+tr = dqn.make_train(cfg.train, env=env)
+hp = configs.make_hparams(cfg, env)
+s = tr.init(jax.random.PRNGKey(0), hp)
+s, m = tr.run_chunk(s, hp)
+leaf = s.env_state.centres
+assert len(leaf.sharding.device_set) == 2 and not leaf.sharding.is_fully_replicated, leaf.sharding
+assert bool(jax.numpy.all(jax.numpy.isfinite(m['loss'])))
+print('SHARDED_OK')
+"""
+
+
+def test_scene_batch_shards_over_two_cpu_devices():
+  env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+  out = subprocess.run([sys.executable, "-c", SHARDED], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=400)
+  assert "SHARDED_OK" in out.stdout, out.stdout + out.stderr

@@ -1,0 +1,224 @@
+"""Push / grasp primitives by physics, and the scene helpers they rely on."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_grasp.push_grasp import objects, primitives, robot, scene
+
+CUBE_Z = 0.025  # cube origin height resting on the table
+PUSH_ANGLE = 3 * 2 * np.pi / 16  # rotation k = 3 (67.5 deg): not axis-aligned
+
+
+def _scenarios():
+  """Batch of 3: grasp a cube, grasp an empty table, push a cube."""
+  cube_a = np.array([0.05, 0.03, CUBE_Z])
+  cube_c = np.array([-0.02, -0.06, CUBE_Z])
+  push_dir = np.array([np.cos(PUSH_ANGLE), np.sin(PUSH_ANGLE), 0.0])
+  push_start = cube_c - 0.06 * push_dir
+  push_start[2] = 0.0  # local surface = the table beside the cube
+  return dict(
+      primitive_id=np.array([primitives.GRASP, primitives.GRASP,
+                             primitives.PUSH], np.int32),
+      cube_pos=np.stack([cube_a, cube_a, cube_c]).astype(np.float32),
+      # The pushed cube faces the pusher squarely: an oblique push makes the
+      # cube's spin depend chaotically on float rounding.
+      cube_yaw=np.array([0.3, 0.3, PUSH_ANGLE], np.float32),
+      active=np.array([True, False, True]),
+      # Grasp across the cube (jaw axis at yaw + 90 deg), from its top face.
+      position=np.stack([[cube_a[0], cube_a[1], 2 * CUBE_Z],
+                         [cube_a[0], cube_a[1], 0.0],
+                         push_start]).astype(np.float32),
+      angle=np.array([0.3 + np.pi / 2, 0.3 + np.pi / 2, PUSH_ANGLE],
+                     np.float32),
+  )
+
+
+ARG_ORDER = ("primitive_id", "cube_pos", "cube_yaw", "active", "position",
+             "angle")
+
+
+@pytest.fixture(scope="module")
+def batch_result(cube_primitive):
+  _, run_batch = cube_primitive
+  s = _scenarios()
+  out = run_batch(*(jnp.asarray(s[k]) for k in ARG_ORDER))
+  return s, jax.device_get(out)
+
+
+def test_grasp_lifts_isolated_cube(batch_result):
+  _, (_, _, outcome) = batch_result
+  assert bool(outcome.physics_ok[0]) and bool(outcome.ik_ok[0])
+  assert bool(outcome.grasp_success[0])
+  assert int(outcome.lifted_slot[0]) == 0
+  # Lifted by (nearly) the full lift height, pads holding ~the cube's width.
+  assert outcome.slot_rise[0, 0] > 0.12
+  assert 0.035 < outcome.finger_gap[0] < 0.051
+
+
+def test_successful_grasp_parks_object_and_homes_arm(batch_result,
+                                                     cube_scene):
+  _, _, layout, _ = cube_scene
+  _, (_, after, _) = batch_result
+  pos, _ = scene.object_poses(layout, jax.tree.map(lambda x: x[0], after))
+  np.testing.assert_allclose(np.asarray(pos[0]), layout.park_pos[0], atol=1e-6)
+  np.testing.assert_allclose(after.qpos[0, np.asarray(layout.arm_qpos_adr)],
+                             layout.home_qpos, atol=1e-6)
+
+
+def test_grasp_on_empty_table_fails(batch_result):
+  _, (_, _, outcome) = batch_result
+  assert bool(outcome.physics_ok[1])
+  assert not bool(outcome.grasp_success[1])
+  assert int(outcome.lifted_slot[1]) == -1
+  assert outcome.finger_gap[1] < primitives.PrimitiveConfig().closed_gap
+
+
+def test_push_moves_cube_along_push_direction(batch_result, cube_scene):
+  _, _, layout, _ = cube_scene
+  _, (before, after, outcome) = batch_result
+  assert bool(outcome.physics_ok[2])
+  assert not bool(outcome.grasp_success[2])
+  p0 = np.asarray(before.qpos[2, np.asarray(layout.slot_pos_index()[0])])
+  p1 = np.asarray(after.qpos[2, np.asarray(layout.slot_pos_index()[0])])
+  move = p1 - p0
+  direction = np.array([np.cos(PUSH_ANGLE), np.sin(PUSH_ANGLE)])
+  along = move[:2] @ direction
+  across = abs(move[0] * -direction[1] + move[1] * direction[0])
+  # Contact after ~2.5 cm of the 10 cm stroke: the cube travels ~7 cm.
+  assert along > 0.04, move
+  assert across < 0.3 * along, move
+  assert abs(move[2]) < 0.005  # still on the table
+
+
+def test_vmap_equals_single_scenes(batch_result, cube_primitive):
+  run_single, _ = cube_primitive
+  s, (_, after_b, out_b) = batch_result
+  for i in (0, 1, 2):
+    _, after, out = jax.device_get(
+        run_single(*(jnp.asarray(s[k][i]) for k in ARG_ORDER)))
+    assert bool(out.grasp_success) == bool(out_b.grasp_success[i])
+    assert int(out.lifted_slot) == int(out_b.lifted_slot[i])
+    np.testing.assert_allclose(out.finger_gap, out_b.finger_gap[i], atol=1e-4)
+    np.testing.assert_allclose(out.slot_rise, out_b.slot_rise[i], atol=1e-4)
+    # Batched and single programs round differently (float32); contacts
+    # amplify that a little, so positions agree to a mm, not to the bit.
+    np.testing.assert_allclose(after.qpos, after_b.qpos[i], atol=1e-3)
+
+
+def test_execute_rejects_bad_position(cube_scene):
+  _, _, layout, mjx_model = cube_scene
+  ex = primitives.make_execute(layout)
+  with pytest.raises(ValueError, match="position"):
+    ex(mjx_model, None, 1, jnp.zeros(2), 0.0)
+
+
+def test_primitive_config_validation():
+  with pytest.raises(ValueError, match="grasp_steps"):
+    primitives.PrimitiveConfig(grasp_steps=(10, 10, 10))
+  cfg = primitives.PrimitiveConfig(grasp_steps=(10, 10, 10, 10),
+                                   push_steps=(10, 20, 10, 5))
+  assert cfg.num_steps == 45
+  assert cfg.boundaries(cfg.grasp_steps) == (0, 10, 20, 30, 45)
+
+
+# --- scene model and helpers (no MJX compile) ------------------------------
+
+
+def test_scene_model_contents():
+  model, layout = scene.build_model(scene.SceneConfig())
+  assert layout.num_slots == len(objects.SHAPES)
+  for body, shape in zip(layout.slot_body_ids, layout.slot_shapes):
+    assert model.body_mass[body] == pytest.approx(objects.shape_mass(shape),
+                                                  rel=1e-4)
+  assert model.nmat >= 1
+  # Only pads, objects and the table collide; arm links are visual only.
+  colliding = {g for g in range(model.ngeom)
+               if model.geom_contype[g] or model.geom_conaffinity[g]}
+  expected = set(layout.pad_geom_ids) | {layout.table_geom_id}
+  expected |= {g for ids in layout.slot_geom_ids for g in ids}
+  assert colliding == expected
+  # The pads do not collide with each other.
+  l, r = layout.pad_geom_ids
+  assert not (model.geom_contype[l] & model.geom_conaffinity[r]
+              or model.geom_contype[r] & model.geom_conaffinity[l])
+  # Masses and torque limits are the UR5's.
+  arm_bodies = [model.body(f"link{i}").id for i in range(1, 7)]
+  np.testing.assert_allclose(model.body_mass[arm_bodies], robot.LINK_MASSES)
+  np.testing.assert_allclose(
+      model.actuator_forcerange[np.asarray(layout.arm_actuators), 1],
+      robot.TORQUE_LIMITS)
+
+
+def test_parked_slots_rest_apart_outside_workspace():
+  cfg = scene.SceneConfig()
+  model, layout = scene.build_model(cfg)
+  data = mujoco.MjData(model)
+  data.qpos[:] = scene.home_qpos_numpy(model, layout)
+  mujoco.mj_forward(model, data)
+  # Parked objects touch only the table (no object-object or pad contacts).
+  for c in data.contact[:data.ncon]:
+    assert layout.table_geom_id in (c.geom1, c.geom2)
+  park = np.asarray(layout.park_pos)
+  assert np.all(np.abs(park[:, 0]) > cfg.workspace_size / 2)
+  for _ in range(200):
+    mujoco.mj_step(model, data)
+  np.testing.assert_allclose(data.qpos[layout.slot_pos_index()], park,
+                             atol=2e-3)
+
+
+def test_object_pose_helpers_round_trip(cube_scene):
+  cfg = scene.SceneConfig(object_pool=("cube", "plank", "arch"))
+  model, layout = scene.build_model(cfg)
+  data = scene.initial_data(model, layout)
+  pos = jnp.array([[0.0, 0.0, 0.1], [0.1, 0.0, 0.1], [0.0, 0.1, 0.1]])
+  quat = scene.yaw_quat(jnp.array([0.1, 0.2, 0.3]))
+  active = jnp.array([True, False, True])
+  data = scene.set_object_poses(layout, data, pos, 2 * quat, active)
+  got_pos, got_quat = scene.object_poses(layout, data)
+  np.testing.assert_allclose(got_pos[0], pos[0], atol=1e-6)
+  np.testing.assert_allclose(got_pos[1], layout.park_pos[1], atol=1e-6)
+  np.testing.assert_allclose(got_quat[2], quat[2], atol=1e-6)  # normalised
+  np.testing.assert_array_equal(np.asarray(scene.object_active(layout, data)),
+                                [True, False, True])
+  data = jax.jit(scene.park_object, static_argnums=0)(layout, data, 2)
+  got_pos, _ = scene.object_poses(layout, data)
+  np.testing.assert_allclose(got_pos[2], layout.park_pos[2], atol=1e-6)
+  unchanged = scene.park_object(layout, data, -1)
+  np.testing.assert_array_equal(np.asarray(unchanged.qpos),
+                                np.asarray(data.qpos))
+  with pytest.raises(ValueError, match="N = 3"):
+    scene.set_object_poses(layout, data, pos[:2], quat, active)
+
+
+def test_sample_drop_poses():
+  cfg = scene.SceneConfig()
+  sample = jax.jit(jax.vmap(lambda k, n: scene.sample_drop_poses(k, cfg, n)))
+  keys = jax.random.split(jax.random.PRNGKey(0), 16)
+  n = jnp.arange(16) % 8
+  pos, quat, active = map(np.asarray, sample(keys, n))
+  np.testing.assert_array_equal(active.sum(1), np.asarray(n))
+  assert np.all(np.abs(pos[..., :2]) <= cfg.drop_half_extent)
+  np.testing.assert_allclose(np.linalg.norm(quat, axis=-1), 1.0, atol=1e-6)
+  heights = np.array([objects.shape_extents(s)[2] for s in cfg.object_pool])
+  for p, a in zip(pos, active):
+    # Active objects are stacked without vertical overlap.
+    lo, hi = p[a, 2] - heights[a] / 2, p[a, 2] + heights[a] / 2
+    order = np.argsort(lo)
+    assert np.all(lo[order][1:] >= hi[order][:-1] + cfg.drop_gap - 1e-6)
+    assert np.all(lo >= cfg.drop_clearance - 1e-6)
+
+
+def test_scene_config_validation():
+  with pytest.raises(ValueError, match="unknown shape"):
+    scene.SceneConfig(object_pool=("cube", "banana"))
+  with pytest.raises(ValueError, match="object_pool"):
+    scene.SceneConfig(object_pool="cube")
+  with pytest.raises(ValueError, match="-x side"):
+    scene.SceneConfig(base_pos=(0.0, 0.0, 0.0))
+  with pytest.raises(ValueError, match="workspace_size"):
+    scene.SceneConfig(workspace_size=0.0)

@@ -1,0 +1,240 @@
+"""Scenario files: shipped sets, round trips, VPG/GIT import, clear errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_grasp.push_grasp import heightmap as hm
+from mjx_grasp.push_grasp import objects
+from mjx_grasp.push_grasp import scenarios as sc
+
+ROOT = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")
+HARD, EASY, FORMATS = (os.path.join(ROOT, d) for d in ("hard", "easy", "formats"))
+
+
+def _all_scenarios():
+  return sc.load_scenarios(HARD) + sc.load_scenarios(EASY) + sc.load_scenarios(FORMATS)
+
+
+def _gap(a: sc.ScenarioObject, b: sc.ScenarioObject) -> float:
+  """Approximate surface gap: closest pair of surface probe points (m)."""
+  pa = np.concatenate([p for p, _, _ in sc._world_parts(a)])
+  pb = np.concatenate([p for p, _, _ in sc._world_parts(b)])
+  return float(np.sqrt(((pa[:, None] - pb[None]) ** 2).sum(-1)).min())
+
+
+def test_shipped_sets_are_complete_and_valid():
+  hard, easy = sc.load_scenarios(HARD), sc.load_scenarios(EASY)
+  assert len(hard) == 8 and len(easy) == 4
+  assert all(4 <= len(s.objects) <= 8 for s in hard)
+  names = sorted(os.listdir(FORMATS))
+  assert names == ["git_01.txt", "git_02.txt", "vpg_01.txt", "vpg_02.txt"]
+  for s in hard + easy:
+    assert s.workspace_size == 0.448
+    assert sum(o.target for o in s.objects) == 1
+    for o in s.objects:
+      assert np.abs(sc.world_vertices(o)[:, :2]).max() <= 0.224
+      # Every object rests on the table or on another object: none floats
+      # more than 1 mm or sinks into the table.
+      assert sc.world_vertices(o)[:, 2].min() >= 0.0
+  # Every shape of the library appears in some scene.
+  assert set(sc.pool_for_scenarios(hard + easy)) == set(objects.SHAPES)
+
+
+def test_no_two_objects_penetrate():
+  for s in _all_scenarios():
+    assert sc.overlapping_pairs(s, tolerance=5e-4) == [], s.name
+  # The check can fail: push a neighbour 5 mm into the walled-in target.
+  s = sc.load_scenario(os.path.join(HARD, "hard_01_walled_in.json"))
+  moved = list(s.objects)
+  d = np.subtract(moved[1].pos[:2], moved[0].pos[:2])
+  new = np.array(moved[1].pos)
+  new[:2] -= 0.005 * d / np.linalg.norm(d)
+  moved[1] = dataclasses.replace(moved[1], pos=tuple(new))
+  pairs = sc.overlapping_pairs(dataclasses.replace(s, objects=tuple(moved)))
+  assert len(pairs) == 1 and pairs[0][:2] == (0, 1)
+  assert pairs[0][2] == pytest.approx(0.003, abs=2e-4)
+
+
+def test_hard_targets_are_hemmed_in_and_easy_ones_free():
+  for s in sc.load_scenarios(HARD):
+    target = s.objects[s.target_index]
+    others = [o for i, o in enumerate(s.objects) if i != s.target_index]
+    pressed = sum(_gap(target, o) < 0.004 for o in others)
+    covered = any(
+        min(v[2] for v in sc.world_vertices(o)) >= max(sc.world_vertices(target)[:, 2]) - 1e-3
+        and _gap(target, o) < 0.004 for o in others)
+    assert pressed >= 2 or covered, s.name
+  for s in sc.load_scenarios(EASY):
+    target = s.objects[s.target_index]
+    assert all(_gap(target, o) > 0.03 for i, o in enumerate(s.objects)
+               if i != s.target_index), s.name
+
+
+def test_rotation_helpers_agree_with_mujoco():
+  rng = np.random.default_rng(0)
+  for _ in range(20):
+    e = rng.uniform(-math.pi, math.pi, 3) * [1, 0.5, 1]
+    rot = sc.euler_to_matrix(*e)
+    np.testing.assert_allclose(sc.euler_to_matrix(*sc.matrix_to_euler(rot)), rot, atol=1e-12)
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, sc.euler_to_quat(*e))
+    np.testing.assert_allclose(mat.reshape(3, 3), rot, atol=1e-12)
+  # Gimbal lock still reproduces the matrix.
+  rot = sc.euler_to_matrix(0.3, math.pi / 2, 0.2)
+  np.testing.assert_allclose(sc.euler_to_matrix(*sc.matrix_to_euler(rot)), rot, atol=1e-9)
+
+
+def test_round_trip(tmp_path):
+  for s in _all_scenarios():
+    path = str(tmp_path / f"{s.name}.json")
+    sc.save_scenario(path, s)
+    assert sc.load_scenario(path) == s
+  # Objects a few mm into the table are lifted onto it when loaded.
+  cube = sc.ScenarioObject("cube", (1.0, 0.0, 0.0), (0.0, 0.0, 0.022), (0.0, 0.0, 0.3), True)
+  path = str(tmp_path / "sunk.json")
+  with open(path, "w") as f:
+    json.dump(sc.scenario_to_json(sc.Scenario("sunk", 0.448, (cube,))), f)
+  assert sc.load_scenario(path).objects[0].pos[2] == pytest.approx(0.025)
+
+
+def _write(tmp_path, name, text):
+  path = tmp_path / name
+  path.write_text(text)
+  return str(path)
+
+
+GOOD = {"shape": "cube", "rgb": [1, 0, 0], "pos": [0, 0, 0.025], "euler": [0, 0, 0],
+        "target": True}
+
+
+def _json(tmp_path, objects_list, **top):
+  return _write(tmp_path, "s.json", json.dumps(
+      {"workspace": {"size": 0.448}, "objects": objects_list, **top}))
+
+
+@pytest.mark.parametrize("objs,match", [
+    ([dict(GOOD, shape="sphere")], r"objects\[0\]: unknown shape 'sphere'; use one of prism"),
+    ([GOOD, dict(GOOD, pos=[0.1, 0, 0.025])], r"2 target objects; a scene needs exactly one"),
+    ([dict(GOOD, target=False)], r"0 target objects"),
+    ([GOOD, dict(GOOD, pos=[0.21, 0, 0.025], target=False)],
+     r"objects\[1\]: the cube .* outside the 0.448 m workspace .* move it inwards"),
+    ([dict(GOOD, rgb=[255, 0, 0])], r"objects\[0\]: rgb .* \(divide 0-255 values by 255\)"),
+    ([dict(GOOD, pos=[0, 0])], r"objects\[0\]: pos must be 3 finite numbers"),
+    ([dict(GOOD, pos=[0, 0, 0.0])], r"reaches 25.0 mm below the table surface; raise its z to 0.0250"),
+    ([dict(GOOD, positon=[0, 0, 0])], r"unknown keys \['positon'\]"),
+    ([dict(GOOD, target="yes")], r'"target" must be true or false'),
+])
+def test_malformed_json_fails_clearly(tmp_path, objs, match):
+  path = _json(tmp_path, objs)
+  with pytest.raises(ValueError, match=match) as info:
+    sc.load_scenario(path)
+  assert path in str(info.value)
+
+
+def test_json_syntax_error_names_line(tmp_path):
+  path = _write(tmp_path, "bad.json", '{\n  "workspace": {"size": 0.448},\n  "objects": [\n    {"shape": "cube",,}\n  ]\n}\n')
+  with pytest.raises(ValueError, match=r"bad.json: line 4: invalid JSON"):
+    sc.load_scenario(path)
+  with pytest.raises(FileNotFoundError, match="does not exist"):
+    sc.load_scenario(str(tmp_path / "missing.json"))
+  empty = tmp_path / "empty"
+  empty.mkdir()
+  with pytest.raises(FileNotFoundError, match=r"no \*.json or \*.txt scenario files"):
+    sc.load_scenarios(str(empty))
+
+
+VPG_OK = "4.obj 0.9 0.3 0.3 -0.5 0.0 0.026 0 0 0\n"
+
+
+@pytest.mark.parametrize("name,text,match", [
+    ("v.txt", VPG_OK + "\n3.obj 0.3 0.4 0.6 -0.4 -0.09 0.0135 0 0\n",
+     r"v.txt: line 3: 9 fields, a VPG line has 10: 'mesh.obj r g b x y z rx ry rz'"),
+    ("v.txt", VPG_OK + "9.obj 0.3 0.4 0.6 -0.4 -0.09 0.0135 0 0 0\n",
+     r"line 2: unknown mesh '9.obj'; the block set has 0.obj"),
+    ("v.txt", VPG_OK + "3.obj 0.3 0.4 six -0.4 -0.09 0.0135 0 0 0\n",
+     r"line 2: expected numbers"),
+    ("v.txt", "4.obj 0.9 0.3 0.3 -0.5 0.0 0.001 0 0 0\n",
+     r"line 1: the cube reaches 25.0 mm below the table"),
+    ("g.txt", "red 4.obj -0.5 0 0.026 0 0 0\nmagenta 3.obj -0.4 0 0.0135 0 0 0\n",
+     r"g.txt: line 2: unknown colour 'magenta'; use 'block' or one of"),
+    ("g.txt", "red 4.obj -0.5 0 0.026 0 0 0\nblue 3.obj -0.4 0 0.0135 0 0 0\n",
+     r"2 target objects; .*give one object a colour name, the rest 'block'"),
+    ("g.txt", "block 4.obj -0.5 0 0.026 0 0 0\nred 3.obj -0.9 0 0.0135 0 0 0\n",
+     r"line 2: the target \(red\) lies outside the workspace"),
+    ("g.txt", "red 4.obj -0.5 0 0.026 0 0 0\nblock 3.obj -0.4 0 0.0135 0 0\n",
+     r"line 2: 7 fields, a GIT line has 8"),
+])
+def test_malformed_text_fails_with_line(tmp_path, name, text, match):
+  with pytest.raises(ValueError, match=match):
+    sc.load_scenario(_write(tmp_path, name, text))
+
+
+def _file_rows(path):
+  return [line.split() for line in open(path) if line.strip()]
+
+
+def test_vpg_and_git_import_rest_on_table():
+  for name in ("vpg_01", "vpg_02", "git_01", "git_02"):
+    path = os.path.join(FORMATS, f"{name}.txt")
+    s = sc.load_scenario(path)
+    rows = _file_rows(path)
+    vpg = name.startswith("vpg")
+    in_ws = [r for r in rows if abs(float(r[-6]) + 0.5) <= 0.224 and abs(float(r[-5])) <= 0.224]
+    assert len(s.objects) == len(in_ws)  # rows outside the workspace are parked
+    for obj, row in zip(s.objects, in_ws):
+      mesh = row[0] if vpg else row[1]
+      assert obj.shape == objects.MESH_TO_SHAPE[mesh]
+      verts = sc.world_vertices(obj)
+      # Rests on the table: lowest point at z = 0 (within 0.1 mm).
+      assert abs(verts[:, 2].min()) < 1e-4, (name, mesh)
+      # Upright as the mesh's own frame says, thanks to the pre-rotation P:
+      # the vertical extent is the shape's local z extent.
+      expected = objects.shape_extents(obj.shape)[2]
+      if mesh == "2.obj":  # the disc lies flat: its thickness (local x)
+        expected = objects.shape_extents(obj.shape)[0]
+      assert verts[:, 2].max() - verts[:, 2].min() == pytest.approx(expected, abs=1e-4), (name, mesh)
+      # Positions move from the simulator frame to the workspace frame.
+      assert obj.pos[0] == pytest.approx(float(row[-6]) + 0.5)
+      assert obj.pos[1] == pytest.approx(float(row[-5]))
+      dz = obj.pos[2] - (float(row[-4]) - 0.001)
+      assert dz == pytest.approx(0.0, abs=1e-9) or 0 < dz < 0.005  # lifted a few mm
+  vpg = sc.load_scenario(os.path.join(FORMATS, "vpg_01.txt"))
+  assert len(vpg.objects) == 4  # the pillar at x = -0.9 is parked: left out
+  assert vpg.target_index == 0 and vpg.objects[3].pos[2] == pytest.approx(0.025)  # lifted 3 mm
+  assert sc.load_scenario(os.path.join(FORMATS, "vpg_01.txt"), vpg_target_index=2).target_index == 2
+  git = sc.load_scenario(os.path.join(FORMATS, "git_02.txt"))
+  assert git.objects[git.target_index].rgb == sc.COLOUR_NAMES["yellow"]
+  assert all(o.rgb == sc.BLOCK_RGB for o in git.objects if not o.target)
+
+
+def test_slots_pool_and_render():
+  scenes = sc.load_scenarios(HARD)
+  pool = sc.pool_for_scenarios(scenes)
+  # Smallest pool: the dense cluster needs 6 cubes, no scene more.
+  assert pool.count("cube") == max(s.shapes.count("cube") for s in scenes) == 6
+  assert list(pool) == sorted(pool, key=objects.SHAPES.index)
+  cfg = hm.HeightmapConfig(resolution=64)
+  render = jax.jit(hm.make_renderer(pool, cfg))
+  for s in scenes[:3]:
+    pos, quat, rgb, active, target = sc.scenario_to_slots(s, pool)
+    assert active.sum() == len(s.objects) and pool[target] == s.objects[s.target_index].shape
+    np.testing.assert_allclose(pos[target], s.objects[s.target_index].pos, atol=1e-6)
+    assert np.all(pos[~active, 0] > 1.0)  # unused slots parked off the table
+    out = render(pos, quat, rgb, active, target)
+    mask = np.asarray(out.target_mask)
+    assert mask.sum() > 10, s.name
+    rows, cols = np.nonzero(mask)
+    x, y = hm.pixel_to_world(rows, cols, cfg)
+    tx, ty = s.objects[s.target_index].pos[:2]
+    assert np.hypot(x.mean() - tx, y.mean() - ty) < 0.03, s.name
+  with pytest.raises(ValueError, match=r"needs 6 'cube' \(pool has 2\) slots; build the model with object_pool=pool_for_scenarios"):
+    sc.scenario_to_slots(scenes[4], ("cube", "cube", "cylinder", "cylinder"))
