@@ -48,6 +48,7 @@ class CatchSettings:
   gamma: float = 0.9
   sigma: float = 2.0
   force_magnitude: float = 0.5
+  noise_corr: float = 0.0
   catch_radius: float = 0.5
   seed: int = 0
   log_every: int = 410
@@ -66,7 +67,7 @@ class CatchSettings:
     from mjx_grasp.agents.actor_critic import HParams
 
     return HParams(lr=self.lr, alpha=self.alpha, gamma=self.gamma, sigma=self.sigma,
-                   force_magnitude=self.force_magnitude)
+                   force_magnitude=self.force_magnitude, noise_corr=self.noise_corr)
 
 
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -181,30 +182,49 @@ def _force_torques(force: str, magnitude: float, shape, seed: int = 123):
   raise ValueError(f"--force {force!r} is unknown; use one of {FORCE_TESTS}.")
 
 
-def evaluate_params(settings: CatchSettings, params, force: str, env=None, network=None):
-  """Greedy trials on the test grid under ``force``; returns (summary dict, per-trial arrays)."""
+_GRID_RUNNERS: dict[Any, Any] = {}
+
+
+def _grid_runner(settings: CatchSettings):
+  """The jitted greedy test-grid rollout for this world/network shape, compiled once per process and reused
+  (evaluating several forces, seeds or checkpoints of the same shape costs one compile)."""
   import jax
-  import jax.numpy as jnp
 
   from mjx_grasp.agents.actor_critic import catch_stats, make_network, rollout
   from mjx_grasp.ball_catch.env import CatchEnv
 
   cfg = settings.train_config()
-  env = env or CatchEnv(cfg.env)
-  network = network or make_network(cfg)
+  key = (cfg.env, cfg.network, cfg.hidden, settings.catch_radius)
+  if key not in _GRID_RUNNERS:
+    env = CatchEnv(cfg.env)
+    network = make_network(cfg)
+
+    @jax.jit
+    def run(params, starts, landings, torques, env_params):
+      state0 = jax.vmap(env.reset_to)(starts, landings, torques)
+      traj = rollout(env, network, params, state0, jax.random.PRNGKey(0), 0.0, env_params)
+      err, caught = catch_stats(traj.final, settings.catch_radius)
+      return err, caught, traj
+
+    _GRID_RUNNERS[key] = run
+  return _GRID_RUNNERS[key]
+
+
+def evaluate_params(settings: CatchSettings, params, force: str, env=None, network=None):
+  """Greedy trials on the test grid under ``force``; returns (summary dict, per-trial arrays).
+
+  ``env`` / ``network`` are accepted for compatibility and ignored: the compiled runner is cached per shape.
+  """
+  import jax
+  import jax.numpy as jnp
+
+  del env, network
   s_grid, l_grid = np.meshgrid(np.asarray(TEST_STARTS, np.float32), np.asarray(TEST_LANDINGS, np.float32),
                                indexing="ij")
   torques = _force_torques(force, settings.force_magnitude, s_grid.shape)
-
-  @jax.jit
-  def run(params, starts, landings, torques):
-    state0 = jax.vmap(env.reset_to)(starts, landings, torques)
-    traj = rollout(env, network, params, state0, jax.random.PRNGKey(0), 0.0, settings.hparams().env_params())
-    err, caught = catch_stats(traj.final, settings.catch_radius)
-    return err, caught, traj
-
+  run = _grid_runner(settings)
   err, caught, traj = jax.device_get(run(params, jnp.asarray(s_grid.ravel()), jnp.asarray(l_grid.ravel()),
-                                         jnp.asarray(torques.ravel())))
+                                         jnp.asarray(torques.ravel()), settings.hparams().env_params()))
   err = err.reshape(s_grid.shape)
   caught = caught.reshape(s_grid.shape)
   by_start = {f"{s:+.0f}": {"catch_rate": float(caught[i].mean()), "mean_abs_error_m": float(err[i].mean())}
@@ -486,6 +506,82 @@ def _plot_random_force(examples, path: str) -> None:
   plt.close(fig)
 
 
+SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr")
+
+
+def _parse_grid(pairs: list[str]) -> dict[str, list[float]]:
+  grid: dict[str, list[float]] = {}
+  for pair in pairs or []:
+    key, _, values = pair.partition("=")
+    if key not in SWEEPABLE or not values:
+      raise ValueError(f"--grid {pair!r}: use key=v1,v2,... with key one of {', '.join(SWEEPABLE)} (traced "
+                       f"settings; change static ones with --set).")
+    grid[key] = [float(v) for v in values.split(",")]
+  return grid
+
+
+def cmd_sweep(args) -> int:
+  """Trains every combination of ``--grid`` values x ``--seeds`` seeds in ONE compiled, vmapped call and
+  evaluates each on the test grid (greedy). Writes a JSON ranking the settings by catch rate."""
+  import itertools
+
+  import jax
+  import jax.numpy as jnp
+
+  from experiments.common import device_info, write_json_atomic
+  from mjx_grasp.agents.actor_critic import HParams, catch_stats, make_train, rollout
+
+  settings = make_settings(args.config, parse_overrides(args.set))
+  grid = _parse_grid(args.grid)
+  combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] or [{}]
+  rows = [(c, seed) for c in combos for seed in range(args.seeds)]
+  base = dataclasses.asdict(settings)
+  hp = HParams(**{k: jnp.asarray([float({**base, **c}[k]) for c, _ in rows], jnp.float32)
+                  for k in SWEEPABLE})
+  rngs = jax.vmap(jax.random.PRNGKey)(jnp.asarray([settings.seed + seed for _, seed in rows]))
+  train = make_train(settings.train_config(), catch_radius=settings.catch_radius)
+  env, network = train.env, train.network
+  s_grid, l_grid = np.meshgrid(np.asarray(TEST_STARTS, np.float32), np.asarray(TEST_LANDINGS, np.float32),
+                               indexing="ij")
+  tests = ("none",) + (() if settings.force_mode == "none" else (settings.force_mode,))
+  torques = {t: jnp.asarray(_force_torques(t, settings.force_magnitude, s_grid.shape).ravel()) for t in tests}
+
+  def one(rng, hparams):
+    state, metrics = train(rng, hparams)
+    out = {}
+    for t in tests:
+      s0 = jax.vmap(env.reset_to)(jnp.asarray(s_grid.ravel()), jnp.asarray(l_grid.ravel()), torques[t])
+      traj = rollout(env, network, state.params, s0, jax.random.PRNGKey(0), 0.0, hparams.env_params())
+      err, caught = catch_stats(traj.final, settings.catch_radius)
+      out[t] = (jnp.mean(caught.astype(jnp.float32)), jnp.mean(err))
+    tail = max(1, settings.num_iterations // 10)
+    return out, {k: jnp.mean(v[-tail:]) for k, v in metrics.items()}
+
+  t0 = time.time()
+  evals, tails = jax.device_get(jax.jit(jax.vmap(one))(rngs, hp))
+  seconds = time.time() - t0
+  results = []
+  for i, c in enumerate(combos):
+    idx = [j for j, (cj, _) in enumerate(rows) if cj is c]
+    entry = {"setting": c}
+    for t in tests:
+      rates, errs = np.asarray(evals[t][0])[idx], np.asarray(evals[t][1])[idx]
+      entry[f"catch_{t}"] = [float(x) for x in rates]
+      entry[f"catch_{t}_mean"] = float(rates.mean())
+      entry[f"abs_err_{t}_mean_m"] = float(np.nanmean(errs))
+    entry["train_tail"] = {k: float(np.mean(np.asarray(v)[idx])) for k, v in tails.items()}
+    results.append(entry)
+  results.sort(key=lambda e: -e["catch_none_mean"])
+  for e in results:
+    print(f"{e['setting']}: catch {e['catch_none_mean']:.2f} {e['catch_none']}  |err| "
+          f"{e['abs_err_none_mean_m']:.2f} m  train reward {e['train_tail']['reward']:.4f}", flush=True)
+  print(f"{len(rows)} runs in one call: {seconds:.0f}s", flush=True)
+  if args.out:
+    write_json_atomic(args.out, {"static": base, "grid": grid, "seeds": args.seeds, "results": results,
+                                 "seconds": seconds, "device": device_info()})
+  return 0
+
+
 def main(argv: list[str] | None = None) -> int:
   parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   sub = parser.add_subparsers(dest="command", required=True)
@@ -501,9 +597,16 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--out", required=True)
   p.add_argument("--seeds", type=int, default=3)
   p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+  p = sub.add_parser("sweep", help="train a grid of traced settings x seeds in one vmapped call, rank them")
+  p.add_argument("--config", default="default", help=f"one of {', '.join(CONFIGS)}")
+  p.add_argument("--grid", nargs="*", default=[], metavar="KEY=V1,V2")
+  p.add_argument("--seeds", type=int, default=2)
+  p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+  p.add_argument("--out", default=None, help="JSON file for the ranking")
   args = parser.parse_args(argv)
   try:
-    return {"train": cmd_train, "evaluate": cmd_evaluate, "reproduce": cmd_reproduce}[args.command](args)
+    return {"train": cmd_train, "evaluate": cmd_evaluate, "reproduce": cmd_reproduce,
+            "sweep": cmd_sweep}[args.command](args)
   except (ValueError, FileNotFoundError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2

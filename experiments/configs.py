@@ -127,14 +127,17 @@ def smoke() -> RunConfig:
   """Tiny: 2 scenes, tiny net, 32 x 32 heightmaps, 4 iterations (CPU test suite)."""
   from networks.q_maps import QNetConfig
 
+  # Box-only object pool: MJX compiles one collision function per distinct mesh pair, so a cube + plank scene
+  # compiles in a fraction of the full block set's time (the CPU test suite's budget).
   train = dqn.TrainConfig(
-      env=_env_config(32),
+      env=_env_config(32, **{"num_objects": 2, "scene.object_pool": ("cube", "plank"), "settle_steps": 150}),
       network=QNetConfig(arch="tiny", base_width=4, norm_groups=4, cam_reduction=2),
       num_scenes=2, num_iterations=4, iterations_per_chunk=2,
       replay=ReplayConfig(capacity=16, kind="prioritised"), replay_batch=2,
-      phases=((0, 2), (2, 3)),
+      phases=((0, 1), (2, 2)),
   )
-  return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=2,
+  # eval_iterations=0: the greedy-vs-random summary would compile the world twice more.
+  return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=0,
                    q_map_figures=2)
 
 

@@ -251,8 +251,9 @@ class QNetwork:
     if not jnp.issubdtype(rotations.dtype, jnp.integer):
       raise ValueError(f"rotations has dtype {rotations.dtype}; pass integer rotation indices")
     if not isinstance(train, bool):
-      raise ValueError(f"train={train!r} must be a Python bool (under jax.jit mark it static, e.g. "
-                       "static_argnames='train'): it selects the normalisation mode at trace time")
+      raise ValueError(f"train={train!r} must be a Python bool (under jax.jit mark it static, "
+                       "static_argnames='train'; under jax.vmap bind it first, functools.partial(..., train=True)): "
+                       "it selects the normalisation mode at trace time")
     cfg = self.config
     b, k = rotations.shape
     n, p = self.heightmap_size, self.padded_size

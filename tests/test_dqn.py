@@ -39,7 +39,11 @@ def toy_run_config(**train_kw) -> configs.RunConfig:
 
 
 @pytest.fixture(scope="module")
-def toy():
+def toy(tmp_path_factory):
+  # A persistent compilation cache lets train.run / the sweep reuse the fixture's compiled chunk
+  # (identical programs) instead of compiling it again.
+  jax.config.update("jax_compilation_cache_dir", str(tmp_path_factory.mktemp("jax_cache")))
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
   cfg = toy_run_config()
   env = ToyWorld()
   trainer = dqn.make_train(cfg.train, env=env)
@@ -76,7 +80,7 @@ def test_chunks_learn_with_finite_loss_and_fill_replay(toy):
   assert np.all(np.isin(stored.primitive[:8], [0, 1]))
 
 
-def test_grasping_only_never_pushes():
+def test_grasping_only_never_pushes(toy):
   cfg = toy_run_config(grasping_only=True, num_iterations=2)
   env = ToyWorld()
   trainer = dqn.make_train(cfg.train, env=env)
@@ -104,22 +108,17 @@ def test_vmapped_seeds_differ_and_lr_sweep_is_one_call(toy, tmp_path):
   assert (tmp_path / "summary.md").exists()
 
 
-class _BlowUpWorld(ToyWorld):
-  """The toy world whose physics reports a blow-up on the 3rd action of scene 1."""
-
-  def step(self, state, action, rng, reward_weights):
-    out = super().step(state, action, rng, reward_weights)
-    bad = (out.num_actions == 3) & (state.centres[0, 0] >= 0)
-    return out.replace(info={**out.info, "physics_ok": ~bad})
-
-
-def test_physics_blow_up_stops_with_iteration_and_scene_saved(tmp_path):
-  cfg = toy_run_config(env=ToyConfig(max_actions=50), num_iterations=6)
+def test_physics_blow_up_stops_with_iteration_and_scene_saved(toy, tmp_path):
+  cfg, env, _, _ = toy
+  # Same shapes as the fixture's trainer (a persistent-cache hit); the toy world reports a
+  # physics blow-up on the 3rd action of an episode.
+  cfg = dataclasses.replace(cfg, hparams=dataclasses.replace(cfg.hparams, reward_weights=(("physics_fail_at", 3.0),)))
   with pytest.raises(train.TrainingFailure, match=r"physics blow-up .*at iteration 2, scene 0"):
-    train.run(cfg, str(tmp_path), env=_BlowUpWorld(cfg.train.env), log=lambda s: None)
+    train.run(cfg, str(tmp_path), env=env, log=lambda s: None)
   saved = np.load(tmp_path / "failure_scene.npz")
   assert int(saved["iteration"]) == 2 and int(saved["reason"]) == 2
   assert any("centres" in k for k in saved.files)
+  assert not (tmp_path / "checkpoints" / "step_00000004").exists()  # stopped at the chunk of the failure
 
 
 SHARDED = r"""

@@ -218,20 +218,31 @@ def test_inactive_and_overlap_rules(render_small):
   assert float(out.depth.max()) == 0.0
 
 
-def test_vmap_equals_single_renders(render_small):
+def test_vmap_equals_single_renders():
+  # A smaller pool than POOL (still boxes, meshes and the multi-part arch):
+  # the vmapped renderer is compiled separately, and compile time grows with
+  # the number of slots and planes.
+  pool = ("cube", "arch", "cylinder", "cube")
+  cfg = hm.HeightmapConfig(resolution=48)
   rng = np.random.default_rng(3)
-  scenes = [_scattered_scene(rng, 0.5) for _ in range(3)]
-  pos = np.stack([s[0] for s in scenes])
-  quat = np.stack([s[1] for s in scenes])
-  rgb = np.stack([_rgb(len(POOL))] * 3)
-  active = rng.uniform(size=(3, len(POOL))) > 0.3
-  target = np.array([0, 4, -1])
-  batched = jax.jit(jax.vmap(hm.make_renderer(POOL, SMALL)))(pos, quat, rgb, active, target)
+  pos = np.zeros((3, 4, 3))
+  pos[..., :2] = rng.uniform(-0.08, 0.08, (3, 4, 2))
+  pos[..., 2] = rng.uniform(0.02, 0.06, (3, 4))
+  quat = rng.normal(size=(3, 4, 4))
+  rgb = rng.uniform(size=(3, 4, 3))
+  active = np.array([[True, True, True, False], [True, False, True, True],
+                     [False, True, True, True]])
+  target = np.array([0, 3, -1])
+  render = hm.make_renderer(pool, cfg)
+  batched = jax.jit(jax.vmap(render))(pos, quat, rgb, active, target)
+  single_fn = jax.jit(render)
   for b in range(3):
-    single = render_small(pos[b], quat[b], rgb[b], active[b], target[b])
+    single = single_fn(pos[b], quat[b], rgb[b], active[b], target[b])
+    assert float(single.depth.max()) > 0.02
     for field in ("depth", "colour", "target_mask"):
       np.testing.assert_allclose(getattr(batched, field)[b], getattr(single, field),
                                  atol=1e-6, err_msg=field)
+  assert float(batched.target_mask[2].sum()) == 0.0
 
 
 def test_depth_noise_and_errors():

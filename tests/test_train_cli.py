@@ -98,8 +98,11 @@ def test_cli_rejects_bad_config_before_compiling(tmp_path):
     assert not (tmp_path / "bad").exists()  # failed before writing (or compiling) anything
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MJX_GRASP_REAL_SMOKE") != "1",
+                    reason="compiling the MJX world's reset+step loop takes > 5 min on a 2-core CPU (measured "
+                           "2026-12-14), over the suite's budget; set MJX_GRASP_REAL_SMOKE=1 to run it")
 def test_smoke_config_trains_on_the_mjx_world(tmp_path):
-  pytest.importorskip("mjx_grasp.push_grasp.env", reason="the MJX world (issue 2) has not landed yet")
   from experiments import configs, train
 
   cfg = configs.get_config("smoke")

@@ -70,7 +70,9 @@ class ToyWorld:
     self.num_rotations = 16
 
   def default_reward_weights(self):
-    return {"target_grasp": 1.0, "other_grasp": 0.5, "push_target": 0.25}
+    # physics_fail_at: fault injection for tests (the action count at which the
+    # physics reports a blow-up; -1 = never). Traced, so it needs no recompile.
+    return {"target_grasp": 1.0, "other_grasp": 0.5, "push_target": 0.25, "physics_fail_at": -1.0}
 
   def _render(self, centres, active):
     n = self.cfg.size
@@ -133,6 +135,7 @@ class ToyWorld:
         push=(~is_grasp).astype(jnp.float32), grasp=is_grasp.astype(jnp.float32),
         scene_changed=(pushed | target_grasped | other_grasped).astype(jnp.float32),
         push_touched_target=pushed.astype(jnp.float32), num_actions=num_actions, episode_return=ret,
+        physics_ok=num_actions != reward_weights["physics_fail_at"].astype(jnp.int32),
     )
     return ToyState(centres=centres, active=active, obs=self._render(centres, active), reward=reward, done=done,
                     info=info, num_actions=num_actions, episode_return=ret)

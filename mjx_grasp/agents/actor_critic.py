@@ -105,6 +105,7 @@ class HParams:
   gamma: jax.Array | float = 0.9
   sigma: jax.Array | float = 2.0
   force_magnitude: jax.Array | float = 0.5
+  noise_corr: jax.Array | float = 0.0
 
   def env_params(self) -> CatchParams:
     return CatchParams(sigma=self.sigma, r_max=0.9 * (1.0 - self.gamma), force_magnitude=self.force_magnitude)
@@ -200,11 +201,13 @@ def actor_critic_loss(network, params, traj: Trajectory, gamma, alpha, truncatio
   return loss, aux
 
 
-def rollout(env: CatchEnv, network: ElmanActorCritic, params, state0, rng, noise, env_params: CatchParams):
+def rollout(env: CatchEnv, network: ElmanActorCritic, params, state0, rng, noise, env_params: CatchParams,
+            noise_corr=0.0):
   """Runs a batch of trials with the current network (no gradient), recording what the update needs.
 
   Args:
     state0: batched CatchState (B,). noise: scalar noise scale (0 = greedy evaluation).
+    noise_corr: AR(1) coefficient of the exploration noise between control steps (0 = white, the paper's).
   """
   horizon = env.cfg.horizon
   max_torque = env.cfg.max_torque
@@ -212,21 +215,28 @@ def rollout(env: CatchEnv, network: ElmanActorCritic, params, state0, rng, noise
   observe = jax.vmap(env.observe)
   step = jax.vmap(env.step, in_axes=(0, 0, None))
 
+  rho = jnp.asarray(noise_corr, jnp.float32)
+  keep = jnp.sqrt(1.0 - rho ** 2)
+
   def body(carry, rng_t):
-    state, h_tm1 = carry
+    state, h_tm1, e_tm1 = carry
     signals = observe(state)
     h_t, v_t, a_t = network.apply(params, h_tm1, signals)
-    rnd = noise * jax.random.uniform(rng_t, (batch,), jnp.float32, -0.5, 0.5)
+    # AR(1) noise with the variance of U(-0.5, 0.5) at every step; rho = 0 is the paper's white noise.
+    e_t = rho * e_tm1 + keep * jax.random.uniform(rng_t, (batch,), jnp.float32, -0.5, 0.5)
+    rnd = noise * e_t
     torque = torque_from_actor(a_t, rnd, max_torque)
     was_active = ~state.done
     bx, bz = jax.vmap(env.ball_xz)(state)
     robot = jax.vmap(env.robot_x)(state)
     state = step(state, torque, env_params)
     out = (signals, rnd, state.reward, was_active, was_active & state.done, v_t, a_t, torque, robot, bx, bz)
-    return (state, h_t), out
+    return (state, h_t, e_t), out
 
   h0 = network.initial_hidden((batch,))
-  (final, h_T), seq = jax.lax.scan(body, (state0, h0), jax.random.split(rng, horizon))
+  rng, k_e0 = jax.random.split(rng)
+  e0 = jax.random.uniform(k_e0, (batch,), jnp.float32, -0.5, 0.5)
+  (final, h_T, _), seq = jax.lax.scan(body, (state0, h0, e0), jax.random.split(rng, horizon))
   signals, rnd, reward, active, lands, values, actors, torque, robot, bx, bz = seq
   signals_T = observe(final)
   _, v_T, a_T = network.apply(params, h_T, signals_T)
@@ -275,7 +285,7 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
     env_params = hparams.env_params()
     noise = noise_scale(config, ts.iteration.astype(jnp.float32) * config.sim_steps_per_iteration)
     state0 = reset(jax.random.split(k_reset, config.num_envs), env_params)
-    traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params)
+    traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params, hparams.noise_corr)
     grad_fn = jax.grad(lambda p: actor_critic_loss(network, p, traj, hparams.gamma, hparams.alpha,
                                                    config.truncation), has_aux=True)
     grads, aux = grad_fn(ts.params)

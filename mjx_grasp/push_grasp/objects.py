@@ -38,7 +38,7 @@ SHAPES = tuple(MESH_TO_SHAPE.values())
 # Polygon resolution of round shapes. 16 sides keep a cylinder at 32 vertices,
 # the upper end of what MJX's mesh-mesh collision handles fast.
 ROUND_SIDES = 16
-# Number of convex slabs approximating the arch's semicircular cut-out.
+# Number of boxes that step around the arch's semicircular cut-out.
 ARCH_SLABS = 4
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -174,14 +174,18 @@ def _build_shape(name: str) -> tuple[ConvexPart, ...]:
         _box(leg, 0.025, hz, (-hx + leg, 0.0, 0.0)),
         _box(leg, 0.025, hz, (hx - leg, 0.0, 0.0)),
     ]
-    # Slabs above the cut-out: quads between the chord of the arc and the top.
+    # Above the cut-out: a staircase of boxes whose flat bottoms follow the
+    # arc from outside (each at the higher arc end of its slab), so the
+    # cut-out is a slightly enlarged half-cylinder. Boxes, not convex meshes:
+    # MJX compiles one collision function per distinct mesh pair, so every
+    # mesh costs compile time, while all boxes share the box-box function.
     xs = np.linspace(-r, r, ARCH_SLABS + 1)
-    arc_z = np.sqrt(np.maximum(r * r - xs * xs, 0.0)) - hz
+    arc_top = np.sqrt(np.maximum(r * r - xs * xs, 0.0))  # above the base
     for i in range(ARCH_SLABS):
-      quad_xz = np.array([[xs[i], arc_z[i]], [xs[i + 1], arc_z[i + 1]],
-                          [xs[i + 1], hz], [xs[i], hz]])  # ccw in (x, z)
-      profile = quad_xz[::-1, ::-1]  # (z, x), counter-clockwise
-      parts.append(ConvexPart(profile, "y", 0.025, zero))
+      bottom = max(arc_top[i], arc_top[i + 1]) - hz
+      half_x, half_z = (xs[i + 1] - xs[i]) / 2, (hz - bottom) / 2
+      parts.append(_box(half_x, 0.025, half_z,
+                        ((xs[i] + xs[i + 1]) / 2, 0.0, bottom + half_z)))
     return tuple(parts)
   raise ValueError(
       f"unknown shape {name!r}; supported shapes are {', '.join(SHAPES)} "

@@ -77,7 +77,7 @@ class PrimitiveConfig:
 
   approach_height: float = 0.15
   grasp_depth: float = 0.03
-  grasp_min_height: float = 0.018
+  grasp_min_height: float = 0.022
   lift_height: float = 0.15
   lift_fraction: float = 0.5
   closed_gap: float = 0.006

@@ -163,8 +163,10 @@ def push_line_on_target(target_mask: jax.Array, rotation, row, col,
 def _dilate(mask: jax.Array, radius: int) -> jax.Array:
   """Square dilation by `radius` pixels (separable max filter)."""
   window = 2 * radius + 1
-  out = jax.lax.reduce_window(mask, 0.0, jax.lax.max, (window, 1), (1, 1), "SAME")
-  return jax.lax.reduce_window(out, 0.0, jax.lax.max, (1, window), (1, 1), "SAME")
+  # -inf (max's identity, in the operand's dtype) pads the borders.
+  lowest = jnp.array(-jnp.inf, mask.dtype)
+  out = jax.lax.reduce_window(mask, lowest, jax.lax.max, (window, 1), (1, 1), "SAME")
+  return jax.lax.reduce_window(out, lowest, jax.lax.max, (1, window), (1, 1), "SAME")
 
 
 def margin_occupancy(maps: Heightmaps, cfg: RewardConfig
