@@ -36,15 +36,18 @@ stage() {  # stage NAME SECONDS CMD...
 for s in "$@"; do
   case $s in
     bench-net)
-      stage bench-net 240 $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 --batch 8 \
-        --dtype both --json "$OUT/bench_networks.json" ;;
+      stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
+        --batch 8 --iters 10 --dtype both --json "$OUT/bench_networks.json" ;;
     bench-env)
-      stage bench-env 300 $PY -m experiments.bench --suite env --batch 256 1024 4096 --objects 7 \
-        --json "$OUT/bench_env.json" ;;
+      for b in ${ENV_BATCHES:-1024}; do
+        stage bench-env-$b ${ENV_S:-200} $PY -m experiments.bench --suite env --batch $b --objects 7 \
+          --json "$OUT/bench_env_$b.json"
+      done ;;
     bench-catch)
-      stage bench-catch 150 $PY -m experiments.bench --suite catch --envs 4096 --sweep 64 --json "$OUT/bench_catch.json" ;;
+      stage bench-catch ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs 4096 --iterations 20 \
+        --json "$OUT/bench_catch.json" ;;
     bench-train)
-      stage bench-train 300 $PY -m experiments.bench --suite train --config paper --batch 64 --iters 4 \
+      stage bench-train ${TRAIN_S:-300} $PY -m experiments.bench --suite train --config paper --batch 64 --iters 4 \
         --json "$OUT/bench_train.json" ;;
     catch)
       stage catch 300 $PY -m experiments.catch reproduce --out "$OUT/catch" --seeds 4 ;;

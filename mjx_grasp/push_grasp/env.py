@@ -77,8 +77,9 @@ class EnvConfig:
       (VPG: 10).
     settle_steps: physics steps that let dropped objects come to rest.
     num_objects: objects of a default reset (training phases override it).
-    push_surface_radius: pushes start above the highest point within this many
-      pixels of the chosen one, so the fingers do not land on an object's edge.
+    push_surface_margin: pushes start above the highest point within this
+      distance (m) of the chosen pixel (about the closed fingers' half width),
+      so the fingers do not land on an object's edge.
   """
 
   scene: scene_lib.SceneConfig = scene_lib.SceneConfig()
@@ -90,7 +91,7 @@ class EnvConfig:
   max_no_change: int = 10
   settle_steps: int = 300
   num_objects: int = 7
-  push_surface_radius: int = 3
+  push_surface_margin: float = 0.01
 
   def __post_init__(self):
     sizes = {"scene.workspace_size": self.scene.workspace_size,
@@ -111,6 +112,8 @@ class EnvConfig:
     for name in ("num_rotations", "max_actions", "max_no_change"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"EnvConfig.{name} must be >= 1, got {getattr(self, name)}")
+    if self.push_surface_margin < 0:
+      raise ValueError(f"EnvConfig.push_surface_margin must be >= 0 m, got {self.push_surface_margin}")
     if self.settle_steps < 0:
       raise ValueError(f"EnvConfig.settle_steps must be >= 0, got {self.settle_steps}")
     if not 1 <= self.num_objects <= len(self.scene.object_pool):
@@ -271,7 +274,7 @@ class PushGraspEnv:
     col = jnp.clip(jnp.asarray(action.col, jnp.int32), 0, res - 1)
     x, y = heightmap_lib.pixel_to_world(row, col, self.config.heightmap)
     grasp_z = obs.depth[row, col]
-    r = self.config.push_surface_radius
+    r = int(np.ceil(_margin_pixels(self.config)))
     padded = jnp.pad(obs.depth, r)
     patch = jax.lax.dynamic_slice(padded, (row, col), (2 * r + 1, 2 * r + 1))
     push_z = patch.max()
@@ -321,6 +324,11 @@ class PushGraspEnv:
         slot_rgb=state.slot_rgb, reward=reward, done=done,
         num_actions=num_actions, no_change_count=no_change,
         episode_return=episode_return, info=info)
+
+
+def _margin_pixels(config: EnvConfig) -> float:
+  """`push_surface_margin` in heightmap pixels."""
+  return config.push_surface_margin / config.heightmap.pixel_size
 
 
 def _finite(data: mjx.Data) -> jax.Array:
