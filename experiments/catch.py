@@ -3,6 +3,7 @@
   python -m experiments.catch train --config default --out runs/catch [--set key=value ...]
   python -m experiments.catch evaluate --checkpoint runs/catch --out eval.json [--force none|constant|random]
   python -m experiments.catch reproduce --out runs/catch-reproduce [--seeds 3] [--set key=value ...]
+  python -m experiments.catch sweep --grid lr=1e-3,3e-3 alpha=3,10 --seeds 2 [--set key=value ...] --out s.json
 
 Configs: default (RNN, no force), ff, rnn_const_force, rnn_random_force, ff_random_force, smoke (tests).
 Test grid: robot start offsets -4, -2, 0, 2, 4 m (from the centre of the landing range, 12 m from the launcher)
@@ -38,13 +39,14 @@ class CatchSettings:
   num_iterations: int = 1640
   truncation: int = 0
   optimiser: str = "adam"
+  lr_anneal: bool = True
   control_period: int = 20
   target: str = "landing"
   force_mode: str = "none"
   noise_decay_steps: float = 1e6
   wheel_radius: float = 0.4
   lr: float = 0.003
-  alpha: float = 1.0
+  alpha: float = 10.0
   gamma: float = 0.9
   sigma: float = 2.0
   force_magnitude: float = 0.5
@@ -61,6 +63,7 @@ class CatchSettings:
                          wheel_radius=self.wheel_radius)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, num_envs=self.num_envs,
                        num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
+                       lr_anneal=self.lr_anneal,
                        noise_decay_steps=self.noise_decay_steps)
 
   def hparams(self):
@@ -93,6 +96,11 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
     if key not in fields:
       raise ValueError(f"--set {key!r} is not a setting; known settings: {', '.join(sorted(fields))}.")
     kind = type(fields[key].default)
+    if kind is bool:
+      if value.lower() not in ("true", "false", "1", "0"):
+        raise ValueError(f"--set {key}={value!r}: expected true or false.")
+      out[key] = value.lower() in ("true", "1")
+      continue
     try:
       out[key] = kind(float(value)) if kind is int and value.replace(".", "").isdigit() else kind(value)
     except ValueError as e:

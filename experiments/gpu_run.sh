@@ -39,9 +39,10 @@ for s in "$@"; do
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
         --batch 8 --iters 10 --dtype both --json "$OUT/bench_networks.json" ;;
     bench-env)
+      # ENV_POOL: a comma list of shapes; the default is the whole block set (its MJX compile is the slow part).
       for b in ${ENV_BATCHES:-1024}; do
         stage bench-env-$b ${ENV_S:-200} $PY -m experiments.bench --suite env --batch $b --objects 7 \
-          --json "$OUT/bench_env_$b.json"
+          ${ENV_POOL:+--pool $ENV_POOL} --json "$OUT/bench_env_$b.json"
       done ;;
     bench-catch)
       stage bench-catch ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs 4096 --iterations 20 \

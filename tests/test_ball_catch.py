@@ -173,24 +173,40 @@ def test_td_targets_are_the_papers_rule():
   assert float(ac.noise_scale(ac.TrainConfig(), 5e5)) == pytest.approx(2 * math.sqrt(0.005), rel=1e-4)
 
 
+SHORT_ITERS = 150
+
+
 @pytest.fixture(scope="module")
 def short_training():
-  """Two seeds trained in one vmapped compiled call."""
-  cfg = ac.TrainConfig(env=CatchEnvConfig(control_period=20), num_envs=16, num_iterations=120,
-                       noise_decay_steps=1e5)
+  """Two learning seeds and one frozen control (lr = 0, same noise schedule) in one vmapped compiled call.
+
+  The frozen run sees the same exploration noise decay, so any gain of the learners over it is learning, not
+  just less noise.
+  """
+  env_cfg = CatchEnvConfig(control_period=20)
+  cfg = ac.TrainConfig(env=env_cfg, num_envs=16, num_iterations=SHORT_ITERS,
+                       noise_decay_steps=SHORT_ITERS * env_cfg.horizon * env_cfg.control_period)
   train = ac.make_train(cfg)
-  hp = ac.HParams(lr=3e-3)
-  state, metrics = jax.jit(jax.vmap(train, in_axes=(0, None)))(jax.vmap(jax.random.PRNGKey)(jnp.arange(2)), hp)
+  hp = ac.HParams(lr=jnp.array([3e-3, 3e-3, 0.0]), alpha=jnp.full(3, 10.0), gamma=jnp.full(3, 0.9),
+                  sigma=jnp.full(3, 2.0), force_magnitude=jnp.full(3, 0.5), noise_corr=jnp.zeros(3))
+  rngs = jax.vmap(jax.random.PRNGKey)(jnp.array([0, 1, 0]))
+  state, metrics = jax.jit(jax.vmap(train))(rngs, hp)
   return jax.device_get((state, metrics))
 
 
 def test_short_training_raises_value_and_reward(short_training):
   _, m = short_training
-  for seed in range(2):
-    first = slice(0, 20)
-    last = slice(-20, None)
-    assert m["value"][seed, last].mean() > m["value"][seed, first].mean() + 0.05
-    assert m["reward"][seed, last].mean() > m["reward"][seed, first].mean() * 1.05
+  first, last = slice(0, 20), slice(-30, None)
+  frozen_value = m["value"][2, last].mean()
+  frozen_reward = m["reward"][2, last].mean()
+  # The frozen control really is frozen: its critic stays at the pessimistic initial value (~0.1).
+  assert abs(frozen_value - m["value"][2, first].mean()) < 0.02
+  value_gain = [m["value"][s, last].mean() - frozen_value for s in range(2)]
+  reward_ratio = [m["reward"][s, last].mean() / frozen_reward for s in range(2)]
+  # 150 updates of 16 trials: seeds learn at different speeds (measured: value +0.09 / +0.37 over the frozen
+  # critic, reward x1.2 / x2.5 over the frozen actor), so each seed must clearly learn and the pair strongly.
+  assert min(value_gain) > 0.05 and np.mean(value_gain) > 0.1, value_gain
+  assert min(reward_ratio) > 1.1 and np.mean(reward_ratio) > 1.4, reward_ratio
 
 
 def test_vmapped_seeds_differ(short_training):

@@ -98,21 +98,4 @@ def test_cli_rejects_bad_config_before_compiling(tmp_path):
     assert not (tmp_path / "bad").exists()  # failed before writing (or compiling) anything
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("MJX_GRASP_REAL_SMOKE") != "1",
-                    reason="compiling the MJX world's reset+step loop takes > 5 min on a 2-core CPU (measured "
-                           "2026-12-14), over the suite's budget; set MJX_GRASP_REAL_SMOKE=1 to run it")
-def test_smoke_config_trains_on_the_mjx_world(tmp_path):
-  from experiments import configs, train
-
-  cfg = configs.get_config("smoke")
-  lines = []
-  summary = train.run(cfg, str(tmp_path), log=lines.append)
-  rows = [json.loads(x) for x in open(tmp_path / "metrics.jsonl")]
-  assert len(rows) == cfg.train.num_iterations
-  assert all(np.isfinite(r["loss"]) and r["physics_ok"] == 1.0 for r in rows)
-  assert (tmp_path / "checkpoints" / f"step_{cfg.train.num_iterations:08d}").is_dir()
-  assert any("actions/s" in line and "ETA" in line for line in lines)
-  for name in ("summary.json", "learning_curves.png", "q_maps.png", "config.json"):
-    assert (tmp_path / name).exists(), name
-  assert 0.0 <= summary["eval_random_grasp"]["grasp_success"] <= 1.0
+# The smoke config on the real MJX world (train -> checkpoint -> evaluate) is tests/test_evaluate.py.

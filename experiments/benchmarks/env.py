@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="timed calls per figure (the best is reported)")
   parser.add_argument("--skip-primitives", action="store_true")
   parser.add_argument("--seed", type=int, default=0)
+  parser.add_argument("--pool", default=None,
+                      help="comma-separated object pool (default: one slot per shape of the block set)")
 
 
 def _best_time(fn, *args, repeats: int) -> float:
@@ -49,7 +51,8 @@ def _best_time(fn, *args, repeats: int) -> float:
 def run(args) -> dict:
   if args.batch < 1:
     raise ValueError(f"--batch must be >= 1, got {args.batch}")
-  cfg = scene.SceneConfig()
+  cfg = (scene.SceneConfig() if args.pool is None
+         else scene.SceneConfig(object_pool=tuple(args.pool.split(","))))
   if not 0 <= args.objects <= len(cfg.object_pool):
     raise ValueError(f"--objects must be in [0, {len(cfg.object_pool)}] (the "
                      f"pool size), got {args.objects}")
@@ -59,20 +62,26 @@ def run(args) -> dict:
   rng = jax.random.PRNGKey(args.seed)
   k_drop, k_act = jax.random.split(rng)
 
-  def make_scene(key):
+  # One compiled physics call (``args.steps`` steps) serves both the settling
+  # and the timing: every distinct scan length would compile MJX again.
+  steps = jax.jit(jax.vmap(lambda d: scene.settle(mjx_model, d, args.steps)))
+
+  def drop(key):
     pos, quat, active = scene.sample_drop_poses(key, cfg, args.objects)
     data = scene.initial_data(model, layout)
-    data = scene.set_object_poses(layout, data, pos, quat, active)
-    return scene.settle(mjx_model, data, args.settle_steps)
+    return scene.set_object_poses(layout, data, pos, quat, active)
 
   t0 = time.perf_counter()
-  data = jax.block_until_ready(
-      jax.jit(jax.vmap(make_scene))(jax.random.split(k_drop, b)))
+  data = jax.jit(jax.vmap(drop))(jax.random.split(k_drop, b))
+  for _ in range(max(1, -(-args.settle_steps // args.steps))):
+    data = steps(data)
+  data = jax.block_until_ready(data)
   result = {"batch": b, "objects": args.objects,
             "pool": list(cfg.object_pool),
             "settle_seconds_incl_compile": time.perf_counter() - t0}
+  print(f"settled {b} scenes in {result['settle_seconds_incl_compile']:.1f} s "
+        "(incl. compile)", flush=True)
 
-  steps = jax.jit(jax.vmap(lambda d: scene.settle(mjx_model, d, args.steps)))
   t = _best_time(steps, data, repeats=args.repeats)
   result["physics_steps_per_s"] = b * args.steps / t
   result["physics_ms_per_batched_step"] = 1e3 * t / args.steps

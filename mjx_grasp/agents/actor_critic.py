@@ -8,8 +8,9 @@ Per control step t (rlax naming: ``_tm1`` is the previous step):
 * loss            sum_t 0.5 (V_target - V)^2 + 0.5 (a_target - a)^2, targets under stop-gradient,
                   gradients by BPTT through the whole trial (or truncated every ``truncation`` steps).
 
-Exploration: rnd_t = noise(step) * u, u ~ Uniform(-0.5, 0.5), with noise(step) = noise_start *
-exp(ln(noise_end / noise_start) / noise_decay_steps * step) (2 -> 0.01 over 1e6 steps, the paper's schedule),
+Exploration: rnd_t = noise(step) * e_t, e_t ~ Uniform(-0.5, 0.5) independent per control step (the paper's; the
+optional AR(1) correlation ``HParams.noise_corr`` keeps the variance; measured here it made robots run away), with
+noise(step) = noise_start * exp(ln(noise_end / noise_start) / noise_decay_steps * step) (2 -> 0.01 over 1e6 steps, the paper's schedule),
 floored at noise_end. ``step`` counts simulation steps (0.01 s) experienced by one robot, so every environment of
 the batch follows the paper's schedule for a single robot; the batch of environments gives each update the
 gradient of ``num_envs`` trials (averaged), and the update is applied once per batch of trials.
@@ -58,6 +59,10 @@ class TrainConfig:
     optimiser: "sgd" (the paper's plain gradient descent) or "adam".
     noise_start / noise_end / noise_decay_steps: the exploration schedule (steps = simulation steps of one robot).
     max_grad_norm: global gradient-norm clip (0 = off).
+    lr_anneal: scale every update by 1 - iteration / num_iterations (linear decay to 0, as PureJaxRL's
+      anneal_lr). Without it, once the noise is small the actor's signal alpha r_hat rnd vanishes while the
+      critic keeps moving the shared hidden layer, and the policy measured here drifts away (catch rate 31 % at
+      noise 0.5 fell to 0 % at noise 0.01).
   """
 
   env: CatchEnvConfig = CatchEnvConfig()
@@ -71,6 +76,7 @@ class TrainConfig:
   noise_end: float = 0.01
   noise_decay_steps: float = 1e6
   max_grad_norm: float = 0.0
+  lr_anneal: bool = True
 
   def __post_init__(self):
     if self.network not in NETWORKS:
@@ -291,6 +297,9 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
     grads, aux = grad_fn(ts.params)
     optimiser = make_optimiser(config, hparams.lr)
     updates, opt_state = optimiser.update(grads, ts.opt_state, ts.params)
+    if config.lr_anneal:
+      frac = 1.0 - ts.iteration.astype(jnp.float32) / config.num_iterations
+      updates = jax.tree_util.tree_map(lambda u: u * frac, updates)
     params = optax.apply_updates(ts.params, updates)
     err, caught = catch_stats(traj.final, catch_radius)
     mask = traj.active.astype(jnp.float32)

@@ -1,0 +1,70 @@
+"""Train the `smoke` config on the real MJX world, checkpoint it, and evaluate the checkpoint jitted on scenario
+files of each format (native JSON, VPG and GIT text), as `experiments.evaluate` does."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from experiments import configs, train
+from experiments import evaluate as evaluate_cli
+
+SCENARIOS = os.path.join(os.path.dirname(__file__), "data", "scenarios")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+  out = tmp_path_factory.mktemp("smoke_run")
+  cfg = configs.get_config("smoke")
+  lines = []
+  summary = train.run(cfg, str(out), log=lines.append)
+  return cfg, out, summary, lines
+
+
+def test_smoke_trains_on_the_mjx_world(smoke_run):
+  cfg, out, summary, lines = smoke_run
+  rows = [json.loads(x) for x in open(out / "metrics.jsonl")]
+  assert len(rows) == cfg.train.num_iterations
+  assert all(np.isfinite(r["loss"]) for r in rows)
+  assert all(r["physics_ok"] == 1.0 for r in rows)
+  assert (out / "checkpoints" / f"step_{cfg.train.num_iterations:08d}").is_dir()
+  assert any("actions/s" in line and "ETA" in line for line in lines)
+  for name in ("summary.json", "learning_curves.png", "config.json"):
+    assert (out / name).exists(), name
+
+
+def test_run_config_round_trips(smoke_run):
+  cfg, out, _, _ = smoke_run
+  assert evaluate_cli.load_run_config(str(out)) == cfg
+
+
+def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
+  _, out, _, _ = smoke_run
+  result_path = tmp_path / "eval.json"
+  code = evaluate_cli.main(["--checkpoint", str(out), "--scenarios", SCENARIOS, "--trials", "2",
+                            "--max-actions", "2", "--out", str(result_path)])
+  assert code == 0
+  result = json.loads(result_path.read_text())
+  assert set(result) >= {"overall", "scenarios", "checkpoint", "device"}
+  names = sorted(result["scenarios"])
+  assert names == ["git_01", "git_02", "native_01", "native_02", "vpg_01", "vpg_02"]
+  overall = result["overall"]
+  assert overall["trials"] == 6 * 2
+  assert {"success_rate", "mean_actions", "trials", "grasp_success_rate", "pushes_per_trial"} <= set(overall)
+  assert 0.0 <= overall["success_rate"] <= 1.0
+  for r in result["scenarios"].values():
+    assert r["trials"] == 2
+    assert r["physics_ok"]
+    assert 1.0 <= r["actions_per_trial"] <= 2.0  # every trial ran at least one action
+  assert result["device"]["platform"] == "cpu"
+  assert (tmp_path / "eval.md").exists() and (tmp_path / "eval.png").exists()
+
+
+def test_evaluate_fails_clearly_without_a_run(tmp_path, capsys):
+  code = evaluate_cli.main(["--checkpoint", str(tmp_path / "nope"), "--scenarios", SCENARIOS,
+                            "--out", str(tmp_path / "x.json")])
+  assert code == 2
+  assert "config.json" in capsys.readouterr().err
