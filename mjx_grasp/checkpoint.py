@@ -39,6 +39,25 @@ def _orbax():
   return ocp
 
 
+def _is_empty(x: Any) -> bool:
+  shape = getattr(x, "shape", None)
+  return shape is not None and 0 in tuple(shape)
+
+
+def _placeholder(x: Any):
+  """orbax refuses zero-size arrays (mjx.Data has some): they are stored as one element and rebuilt from the
+  restore target's shape."""
+  import numpy as np
+
+  return np.zeros((1,), dtype=x.dtype)
+
+
+def _without_empty(tree: Any) -> Any:
+  import jax
+
+  return jax.tree.map(lambda x: _placeholder(x) if _is_empty(x) else x, tree)
+
+
 def _step_dir(directory: str, step: int) -> str:
   return os.path.join(os.path.abspath(directory), f"step_{int(step):08d}")
 
@@ -91,7 +110,7 @@ def save_checkpoint(
   try:
     os.makedirs(tmp)
     checkpointer = ocp.StandardCheckpointer()
-    checkpointer.save(os.path.join(tmp, _STATE), state)
+    checkpointer.save(os.path.join(tmp, _STATE), _without_empty(state))
     checkpointer.wait_until_finished()
     with open(os.path.join(tmp, _METADATA), "w") as f:
       json.dump({"step": int(step), **(metadata or {})}, f, indent=2, default=str)
@@ -169,8 +188,11 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
     else:
       import jax
 
-      abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+      import jax.numpy as jnp
+
+      abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _without_empty(target))
       state = checkpointer.restore(state_path, abstract)
+      state = jax.tree.map(lambda r, t: jnp.zeros(t.shape, t.dtype) if _is_empty(t) else r, state, target)
   except (FileNotFoundError, ValueError, KeyError, TypeError, OSError) as e:
     raise ValueError(
         f"checkpoint {path} could not be restored ({type(e).__name__}: {e}); it is corrupt or was written by a "
