@@ -146,11 +146,14 @@ def cpu() -> RunConfig:
   from networks.q_maps import QNetConfig
 
   train = dqn.TrainConfig(
-      env=_env_config(64),
+      # One round shape (cylinder) among boxes: every distinct mesh pair costs MJX compile time, and the whole
+      # block set compiles for > 10 min on 2 cores. The GPU configs use the full block set.
+      env=_env_config(64, **{"num_objects": 5,
+                             "scene.object_pool": ("cube", "cube", "plank", "pillar", "arch", "cylinder")}),
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
       num_scenes=4, num_iterations=300, iterations_per_chunk=10,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
-      phases=((0, 3), (150, 7)),
+      phases=((0, 3), (150, 5)),
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
   # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over ~300 actions).

@@ -37,7 +37,7 @@ for s in "$@"; do
   case $s in
     bench-net)
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
-        --batch 8 --iters 10 --dtype both --json "$OUT/bench_networks.json" ;;
+        --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$OUT/bench_networks.json" ;;
     bench-env)
       # ENV_POOL: a comma list of shapes; the default is the whole block set (its MJX compile is the slow part).
       for b in ${ENV_BATCHES:-1024}; do
