@@ -118,6 +118,8 @@ def _paper_train(**kw: Any) -> dqn.TrainConfig:
       replay_batch=64,
       target_network="none",
       phases=((0, 3), (1250, 7)),
+      # A rare physics blow-up is undone by the world and logged; thousands of scenes should not die of one.
+      stop_on_physics_failure=False,
   )
   base.update(kw)
   return dqn.TrainConfig(**base)
@@ -154,6 +156,7 @@ def cpu() -> RunConfig:
       num_scenes=4, num_iterations=300, iterations_per_chunk=10,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
       phases=((0, 3), (150, 5)),
+      stop_on_physics_failure=False,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
   # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over ~300 actions).

@@ -131,8 +131,15 @@ def run(
         mf.write(json.dumps(row) + "\n")
       mf.flush()
       failure = jax.device_get(state.failure)
-      if bool(failure.failed):
-        path = os.path.join(out, "failure_scene.npz")
+      tolerated = int(failure.reason) == 2 and not cfg.train.stop_on_physics_failure
+      path = os.path.join(out, "failure_scene.npz")
+      if bool(failure.failed) and tolerated:
+        if not os.path.exists(path):
+          np.savez(path, **dqn.scene_snapshot(failure))
+          log(f"[train] warning: physics blow-up at iteration {int(failure.iteration)}, scene "
+              f"{int(failure.scene)}: primitive undone, episode reset, no learning from it (scene saved in {path}; "
+              "set train.stop_on_physics_failure=True to stop instead)")
+      elif bool(failure.failed):
         np.savez(path, **dqn.scene_snapshot(failure))
         reason = dqn.FAILURE_REASONS.get(int(failure.reason), "unknown")
         raise TrainingFailure(
@@ -147,6 +154,8 @@ def run(
           f"[train] it {iteration}/{total}  {rate:.1f} actions/s  ETA {_format_eta(eta)}  "
           f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
           f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
+          + (f"  physics failures {int(np.sum(metrics['physics_failures']))}"
+             if np.sum(metrics.get("physics_failures", 0)) else "")
       )
       if iteration % cfg.checkpoint_every == 0 or iteration == total:
         ckpt.save_checkpoint(ckpt_dir, iteration, state,

@@ -69,6 +69,11 @@ class TrainConfig:
     target_update_period: period of the ``"periodic"`` copy.
     phases: ((first_iteration, num_objects), ...) for new scenes; the paper
       trains with 3 objects, then 7.
+    stop_on_physics_failure: True stops the run at the first physics blow-up
+      (``info["physics_ok"]`` false). False keeps training: the world undoes a
+      blown-up primitive and ends that episode, the transition gets no weight
+      in the loss, ``physics_failures`` counts them per iteration and the first
+      offending scene is still recorded (``experiments.train`` saves it).
     grasping_only: never push (the Grasping-only baseline).
     symmetric_grasp_label: also train grasp rotation k + R/2 (VPG).
   """
@@ -85,6 +90,7 @@ class TrainConfig:
   phases: tuple[tuple[int, int], ...] = ((0, 3), (1250, 7))
   grasping_only: bool = False
   symmetric_grasp_label: bool = True
+  stop_on_physics_failure: bool = True
 
   @property
   def num_chunks(self) -> int:
@@ -476,6 +482,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
           "predicted_q": jnp.mean(rs.action_value),
           "num_objects": num_objects_at(phases, t + 1).astype(jnp.float32),
           "physics_ok": jnp.all(physics_ok).astype(jnp.float32),
+          "physics_failures": jnp.sum((~physics_ok).astype(jnp.float32)),
       }
       grasp = jnp.asarray(info["grasp"], jnp.float32)
       push = jnp.asarray(info["push"], jnp.float32)
@@ -517,7 +524,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       replay, new_idx = replay_lib.add(rs.replay, new, rcfg)
       # Learn on the new transitions in float32 as the agent saw them, plus replayed ones.
       prim, rot, row, col = action.primitive, action.rotation, action.row, action.col
-      y, weight = y_new, jnp.ones((B,), jnp.float32)
+      y, weight = y_new, physics_ok.astype(jnp.float32)  # a blown-up (undone) primitive teaches nothing
       colour_b, depth_b, mask_b = colour_tm1, depth_tm1, mask_tm1
       if M > 0:
         idx_s, sampled, valid = replay_lib.sample(replay, k_sample, M, rcfg)
@@ -561,10 +568,13 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       any_bad = jnp.any(bad_scene) | ~loss_ok
       scene = jnp.where(jnp.any(bad_scene), jnp.argmax(bad_scene), -1).astype(jnp.int32)
       pick = jnp.maximum(scene, 0)
-      record = any_bad & ~rs.failure.failed
+      # A non-finite loss (reason 1) is always fatal, so it overrides a physics blow-up (reason 2) recorded
+      # earlier, which a run may tolerate (stop_on_physics_failure=False).
+      numeric_bad = ~loss_ok | jnp.any(~finite[:B])
+      record = (any_bad & ~rs.failure.failed) | (numeric_bad & (rs.failure.reason != 1))
       new_failure = Failure(
           failed=jnp.bool_(True), iteration=t, scene=scene,
-          reason=jnp.where(jnp.any(~physics_ok), 2, 1).astype(jnp.int32),
+          reason=jnp.where(numeric_bad, 1, 2).astype(jnp.int32),
           env_state=jax.tree.map(lambda x: x[pick], state), action=jax.tree.map(lambda x: x[pick], action),
       )
       failure = jax.tree.map(lambda a, b: jnp.where(record, a, b), new_failure, rs.failure)

@@ -239,9 +239,13 @@ class PushGraspEnv:
     data = scene_lib.settle(self.mjx_model, data, self.config.settle_steps)
     data, active = self._park_outside(data, active)
     obs = self.render(data, slot_rgb, active, target)
+    ok = _finite(data)
+    # A scene whose settling blew up is marked done (the agent draws another);
+    # its observation is blanked so no NaN reaches a network or a replay.
+    obs = jax.tree.map(lambda x: jnp.where(ok, x, 0.0), obs)
     zero = jnp.float32(0.0)
     info = {k: zero for k in INFO_FLAGS}
-    info.update(physics_ok=_finite(data), num_actions=jnp.int32(0),
+    info.update(physics_ok=ok, num_actions=jnp.int32(0),
                 episode_return=zero, no_change_count=jnp.int32(0))
     return EnvState(
         data=data, obs=obs, active=active, target_slot=target,
@@ -305,17 +309,27 @@ class PushGraspEnv:
     changed = flags["scene_changed"] | outcome.grasp_success
     no_change = jnp.where(changed, 0, state.no_change_count + 1)
     num_actions = state.num_actions + 1
-    target_lost = ~active[state.target_slot] & ~target_grasped
     physics_ok = outcome.physics_ok & _finite(data)
+    target_lost = ~active[state.target_slot] & ~target_grasped & physics_ok
     done = (target_grasped | target_lost | ~jnp.any(active)
             | (no_change >= cfg.max_no_change)
             | (num_actions >= cfg.max_actions) | ~physics_ok)
+    # A primitive whose physics went non-finite is undone: the scene keeps its
+    # pre-action state (so no NaN reaches observations, replay or rewards), the
+    # reward is 0 and the episode ends, so the agent resets the scene. The
+    # agent sees it as info["physics_ok"] = False and decides what to do.
+    keep = lambda new, old: jax.tree.map(  # noqa: E731
+        lambda a, b: jnp.where(physics_ok, a, b), new, old)
+    data, obs, active = keep((data, obs, active), (state.data, state.obs, state.active))
+    reward = jnp.where(physics_ok, reward, 0.0)
+    target_grasped = target_grasped & physics_ok
+    flags = {k: (v & physics_ok) if v.dtype == jnp.bool_ else v for k, v in flags.items()}
     episode_return = state.episode_return + reward
 
     info = {k: jnp.asarray(flags[k], jnp.float32)
             for k in INFO_FLAGS if k in flags}
     info.update(
-        grasp_success=jnp.asarray(outcome.grasp_success, jnp.float32),
+        grasp_success=jnp.asarray(outcome.grasp_success & physics_ok, jnp.float32),
         target_lost=jnp.asarray(target_lost, jnp.float32),
         physics_ok=physics_ok, num_actions=num_actions,
         episode_return=episode_return, no_change_count=no_change)
