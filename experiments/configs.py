@@ -148,14 +148,15 @@ def cpu() -> RunConfig:
   from networks.q_maps import QNetConfig
 
   train = dqn.TrainConfig(
-      # One round shape (cylinder) among boxes: every distinct mesh pair costs MJX compile time, and the whole
-      # block set compiles for > 10 min on 2 cores. The GPU configs use the full block set.
-      env=_env_config(64, **{"num_objects": 5,
-                             "scene.object_pool": ("cube", "cube", "plank", "pillar", "arch", "cylinder")}),
+      # A small pool with one round shape: every distinct mesh pair costs MJX compile time (the whole block set
+      # compiles for > 10 min on 2 cores) and every geom pair costs physics time (MJX has no broadphase: with the
+      # arch's six boxes one iteration of 4 scenes took 17 s on 2 cores). The GPU configs use the full block set.
+      env=_env_config(64, **{"num_objects": 4, "settle_steps": 200,
+                             "scene.object_pool": ("cube", "cube", "plank", "cylinder")}),
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
       num_scenes=4, num_iterations=300, iterations_per_chunk=10,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
-      phases=((0, 3), (150, 5)),
+      phases=((0, 3), (150, 4)),
       stop_on_physics_failure=False,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
