@@ -120,6 +120,8 @@ def _paper_train(**kw: Any) -> dqn.TrainConfig:
       phases=((0, 3), (1250, 7)),
       # A rare physics blow-up is undone by the world and logged; thousands of scenes should not die of one.
       stop_on_physics_failure=False,
+      # About a third of the episodes end per iteration: one round of B/2 fresh scenes usually covers them.
+      reset_fraction=0.5,
   )
   base.update(kw)
   return dqn.TrainConfig(**base)
@@ -137,6 +139,7 @@ def smoke() -> RunConfig:
       num_scenes=2, num_iterations=4, iterations_per_chunk=2,
       replay=ReplayConfig(capacity=16, kind="prioritised"), replay_batch=2,
       phases=((0, 1), (2, 2)),
+      reset_fraction=0.5,  # one scene per round: the CPU suite exercises partial auto-reset rounds
   )
   # eval_iterations=0: the greedy-vs-random summary would compile the world twice more.
   return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=0,
@@ -158,6 +161,8 @@ def cpu() -> RunConfig:
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
       phases=((0, 3), (150, 4)),
       stop_on_physics_failure=False,
+      # ~1.5 of the 4 episodes end per iteration (measured): fresh scenes one at a time waste the least physics.
+      reset_fraction=0.25,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
   # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over ~300 actions).

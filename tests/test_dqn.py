@@ -153,3 +153,35 @@ def test_scene_batch_shards_over_two_cpu_devices():
   out = subprocess.run([sys.executable, "-c", SHARDED], cwd=ROOT, env=env, capture_output=True, text=True,
                        timeout=400)
   assert "SHARDED_OK" in out.stdout, out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("num_fresh", [1, 2, 5])
+def test_auto_reset_gives_each_done_scene_its_own_fresh_scene(num_fresh):
+  calls = []
+
+  def reset_fn(rng):
+    calls.append(1)  # traced once: the while-loop body is one compiled reset
+    return {"x": jax.random.uniform(rng, (num_fresh,), minval=10.0, maxval=20.0), "age": jnp.zeros((num_fresh,))}
+
+  stepped = {"x": jnp.arange(5, dtype=jnp.float32), "age": jnp.full((5,), 7.0)}
+  done = jnp.array([True, False, True, True, False])
+  out = jax.jit(lambda s, d, k: dqn.auto_reset(reset_fn, s, d, k, num_fresh))(stepped, done, jax.random.PRNGKey(0))
+  x, age = np.asarray(out["x"]), np.asarray(out["age"])
+  np.testing.assert_array_equal(x[[1, 4]], [1.0, 4.0])  # running episodes untouched
+  np.testing.assert_array_equal(age[[1, 4]], [7.0, 7.0])
+  assert np.all(age[[0, 2, 3]] == 0.0) and np.all(x[[0, 2, 3]] >= 10.0)  # done ones fresh ...
+  assert len(set(x[[0, 2, 3]].tolist())) == 3  # ... and each a different fresh scene
+  assert len(calls) == 1
+  # No episode ended: nothing changes (and no reset round runs).
+  none = jax.jit(lambda s, d, k: dqn.auto_reset(reset_fn, s, d, k, num_fresh))(
+      stepped, jnp.zeros((5,), bool), jax.random.PRNGKey(0))
+  np.testing.assert_array_equal(np.asarray(none["x"]), np.arange(5))
+
+
+def test_reset_fraction_is_validated_and_rounded_to_devices():
+  with pytest.raises(ValueError, match="reset_fraction"):
+    dqn.validate_config(dqn.TrainConfig(num_scenes=4, reset_fraction=0.0), device_count=1)
+  assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=256, reset_fraction=0.5), 1) == 128
+  assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=4, reset_fraction=0.25), 1) == 1
+  assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=4, reset_fraction=0.25), 2) == 2
+  assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=8, reset_fraction=1.0), 4) == 8

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Any, Callable
 
 import jax
@@ -76,6 +77,12 @@ class TrainConfig:
       offending scene is still recorded (``experiments.train`` saves it).
     grasping_only: never push (the Grasping-only baseline).
     symmetric_grasp_label: also train grasp rotation k + R/2 (VPG).
+    reset_fraction: in (0, 1]; K = reset_fraction * B (rounded up to a multiple of the device count) fresh
+      scenes are dropped and settled per round of the auto-reset. A reset (drop + settle) costs about as much
+      physics as a primitive, and only the scenes whose episode ended need one: the i-th done scene takes the
+      i-th fresh scene, in ceil(n_done / K) rounds of one compiled K-scene reset (none when no episode ended).
+      Smaller K wastes less physics; larger K needs fewer sequential rounds (on a GPU a round of a small batch
+      costs nearly as much as one of a large batch). 1.0 = one round of B whenever any episode ended.
   """
 
   env: Any = None
@@ -91,6 +98,7 @@ class TrainConfig:
   grasping_only: bool = False
   symmetric_grasp_label: bool = True
   stop_on_physics_failure: bool = True
+  reset_fraction: float = 1.0
 
   @property
   def num_chunks(self) -> int:
@@ -112,6 +120,8 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
         f"num_scenes={config.num_scenes} is not divisible by the {device_count} local devices the scenes are "
         f"sharded over; set num_scenes to a multiple of {device_count}"
     )
+  if not 0.0 < config.reset_fraction <= 1.0:
+    raise ValueError(f"reset_fraction={config.reset_fraction!r} must be in (0, 1] (the share of B reset per round)")
   if config.num_iterations % config.iterations_per_chunk:
     raise ValueError(
         f"num_iterations={config.num_iterations} is not a multiple of iterations_per_chunk="
@@ -256,6 +266,9 @@ def num_objects_at(phases: tuple[tuple[int, int], ...], t: jax.Array) -> jax.Arr
   return n
 
 
+EVAL_POLICIES = ("greedy", "random_grasp")
+
+
 def scene_mesh() -> Mesh:
   """A 1-D mesh over all local devices; the scene batch axis is split over it."""
   return Mesh(np.asarray(jax.devices()), (SCENE_AXIS,))
@@ -279,6 +292,41 @@ def _select(tree_true: Any, tree_false: Any, cond: jax.Array) -> Any:
     return jnp.where(c, a, b)
 
   return jax.tree.map(sel, tree_true, tree_false)
+
+
+def fresh_scenes_per_round(config: TrainConfig, device_count: int) -> int:
+  """K of the auto-reset: reset_fraction * B rounded up to a multiple of the device count (B is one)."""
+  per_device = config.num_scenes // device_count
+  return device_count * max(1, min(per_device, math.ceil(config.reset_fraction * per_device)))
+
+
+def auto_reset(reset_fn: Callable[[jax.Array], Any], stepped: Any, done: jax.Array, rng: jax.Array,
+               num_fresh: int, constrain: Callable[[Any], Any] = lambda tree: tree) -> Any:
+  """Scenes whose episode ended restart from fresh ones; the others keep their stepped state.
+
+  Resetting every scene and selecting would pay a drop + settle (about a primitive's physics) per scene per
+  action, though only a fraction of episodes end in an iteration. Here fresh scenes come in rounds of
+  ``num_fresh`` = K from ``reset_fn(rng) -> batched state (K,)``: in round j the done scenes ranked jK .. jK + K - 1
+  (in scene order) take them. ceil(n_done / K) rounds of the one compiled reset run, none when no episode ended.
+  Under ``vmap`` (a sweep) the loop runs the largest count of the batch.
+
+  Args:
+    stepped: batched state (B, ...) after the step. done: (B,) bool.
+    constrain: re-applies the scene sharding to the merged state.
+  """
+  rank = jnp.cumsum(done.astype(jnp.int32)) - 1
+  n_done = jnp.sum(done.astype(jnp.int32))
+
+  def body(carry):
+    j, state = carry
+    fresh = reset_fn(jax.random.fold_in(rng, j))
+    slot = rank - j * num_fresh
+    mine = done & (slot >= 0) & (slot < num_fresh)
+    picked = jax.tree.map(lambda x: x[jnp.clip(slot, 0, num_fresh - 1)], fresh)
+    return j + 1, constrain(_select(picked, state, mine))
+
+  _, state = jax.lax.while_loop(lambda c: c[0] * num_fresh < n_done, body, (jnp.int32(0), stepped))
+  return state
 
 
 def _default_action_cls(env: Any):
@@ -405,9 +453,15 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
   def obs_arrays(obs):
     return obs.colour, obs.depth, obs.target_mask
 
-  def reset_batch(rng, t):
-    state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(rng, B), num_objects_at(phases, t))
+  def reset_batch(rng, t, n=B):
+    state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(rng, n), num_objects_at(phases, t))
     return _constrain_scenes(state, mesh)
+
+  K = fresh_scenes_per_round(config, mesh.size)
+
+  def auto_reset_batch(stepped, done, rng, t):
+    return auto_reset(lambda k: reset_batch(k, t, K), stepped, done, rng, K,
+                      constrain=lambda tree: _constrain_scenes(tree, mesh))
 
   def step_batch(state, action, rng, hparams):
     stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(state, action, jax.random.split(rng, B), hparams.reward_weights)
@@ -462,9 +516,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         action = random_actions(k_act, B, config.grasping_only)
       if simulate:
         stepped = step_batch(state, action, k_step, hparams)
-        fresh = reset_batch(k_reset, t + 1)
         done = stepped.done.astype(bool)
-        next_state = _select(fresh, stepped, done)
+        next_state = auto_reset_batch(stepped, done, k_reset, t + 1)
         reward = stepped.reward.astype(jnp.float32)
         info = stepped.info
         obs_t = stepped.obs
@@ -597,23 +650,23 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     rs, metrics = jax.lax.scan(lambda s, _: chunk_impl(s, hparams), rs, None, length=config.num_chunks)
     return rs, jax.tree.map(lambda m: m.reshape((-1,) + m.shape[2:]), metrics)
 
-  def evaluate(rs, hparams, rng, num_iterations, policy):
-    """Runs a policy without learning from freshly reset scenes of the last phase."""
+  def evaluate_impl(rs, hparams, rng, num_iterations, random_grasp):
+    """Runs a policy without learning from freshly reset scenes of the last phase.
+
+    ``random_grasp`` is traced (0: greedy, 1: random-pixel grasps), so both policies share one compiled
+    program: the world compiles once, and the greedy forward pass is cheap next to the physics.
+    """
     t_last = jnp.int32(phases[-1][0])
 
     def body(carry, _):
       state, rng = carry
       rng, k_act, k_step, k_reset = jax.random.split(rng, 4)
-      if policy == "greedy":
-        qp, qg = q_maps(rs.params, rs.net_state, *obs_arrays(state.obs))
-        action, _, _ = choose(qp, qg, k_act, jnp.float32(0.0))
-      elif policy == "random_grasp":
-        action = random_actions(k_act, B, True)
-      else:
-        raise ValueError(f"policy {policy!r} unknown; use 'greedy' or 'random_grasp'")
+      qp, qg = q_maps(rs.params, rs.net_state, *obs_arrays(state.obs))
+      greedy, _, _ = choose(qp, qg, k_act, jnp.float32(0.0))
+      action = jax.tree.map(lambda r, g: jnp.where(random_grasp, r, g), random_actions(k_act, B, True), greedy)
       stepped = step_batch(state, action, k_step, hparams)
       done = stepped.done.astype(bool)
-      state = _select(reset_batch(k_reset, t_last), stepped, done)
+      state = auto_reset_batch(stepped, done, k_reset, t_last)
       info = stepped.info
       grasp = jnp.asarray(info["grasp"], jnp.float32)
       out = {
@@ -630,12 +683,19 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     _, out = jax.lax.scan(body, (state, rng), None, length=num_iterations)
     return out
 
+  evaluate_jit = jax.jit(evaluate_impl, static_argnums=(3,))
+
+  def evaluate(rs, hparams, rng, num_iterations: int, policy: str):
+    if policy not in EVAL_POLICIES:
+      raise ValueError(f"policy {policy!r} unknown; use one of {EVAL_POLICIES}")
+    return evaluate_jit(rs, hparams, rng, num_iterations, jnp.bool_(policy == "random_grasp"))
+
   return Trainer(
       config=config, env=env, network=network,
       init=jax.jit(init),
       run_chunk=jax.jit(chunk_impl),
       train=train,
-      evaluate=jax.jit(evaluate, static_argnums=(3, 4)),
+      evaluate=evaluate,
       learner_chunk=jax.jit(functools.partial(chunk_impl, simulate=False, learn=True)),
       env_chunk=jax.jit(functools.partial(chunk_impl, simulate=True, learn=False)),
       q_maps=jax.jit(q_maps),
