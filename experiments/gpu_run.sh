@@ -32,9 +32,13 @@ export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false MUJOCO_GL=egl \
   JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache} JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
 PY=python3
 POOL=${POOL:-}   # comma list of shapes for the trainer's object pool ('' = the config's, the whole block set)
-pool_set=()
+# bench-train and train-paper share these overrides and the chunk length, so that train-paper finds bench-train's
+# compiled init and chunk in the compilation cache.
+PAPER_CHUNK=${PAPER_CHUNK:-10}
+train_set=(--set train.num_scenes=${PAPER_SCENES:-256} --set "train.phases=((0, 3), (${PAPER_PHASE2:-50}, 7))"
+           --set train.replay.capacity=${PAPER_REPLAY:-4096})
 if [ -n "$POOL" ]; then
-  pool_set=(--set "train.env.scene.object_pool=('${POOL//,/\',\'}',)")
+  train_set+=(--set "train.env.scene.object_pool=('${POOL//,/\',\'}',)")
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$WORK/gpu.txt"
 $PY -c "import jax, mujoco, flax, optax; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__, 'flax', flax.__version__)"
@@ -72,14 +76,14 @@ for s in "$@"; do
       done ;;
     bench-train)
       stage bench-train ${TRAIN_S:-300} $PY -m experiments.bench --suite train --config paper \
-        --batch ${TRAIN_BATCH:-256} --iters ${TRAIN_ITERS:-3} --repeats 1 "${pool_set[@]}" \
+        --iters $PAPER_CHUNK --repeats 1 ${TRAIN_SKIP_ENV:+--skip-env-only} "${train_set[@]}" \
         --json "$WORK/bench_train.json" ;;
     train-paper)
+      # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.
       stage train-paper ${PAPER_S:-420} $PY -m experiments.train --config paper --out "$WORK/paper" \
-        --set train.num_scenes=${PAPER_SCENES:-256} --set train.num_iterations=${PAPER_ITERS:-100} \
-        --set train.iterations_per_chunk=${PAPER_CHUNK:-10} --set checkpoint_every=${PAPER_ITERS:-100} \
-        --set "train.phases=((0, 3), (${PAPER_PHASE2:-50}, 7))" --set train.replay.capacity=${PAPER_REPLAY:-4096} \
-        "${pool_set[@]}" ${PAPER_SET:-}
+        --set train.num_iterations=${PAPER_ITERS:-2500} --set train.iterations_per_chunk=$PAPER_CHUNK \
+        --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=0 --set q_map_figures=2 \
+        "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-}
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
     catch)

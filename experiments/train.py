@@ -72,6 +72,7 @@ def run(
     network: Any = None,
     log: Callable[[str], None] = print,
     on_chunk: Callable[[int], None] | None = None,
+    time_limit_s: float | None = None,
 ) -> dict:
   """Trains (or resumes) ``cfg`` into the run folder ``out``; returns the summary dict.
 
@@ -81,6 +82,8 @@ def run(
     env, network: optional world / Q-network objects (default: built from cfg).
     log: where progress lines go.
     on_chunk: called with the iteration after every chunk (after its checkpoint).
+    time_limit_s: wall-clock budget of this process's training loop: after the chunk that crosses it the run
+      checkpoints and writes its summary as if finished (``summary["stopped_early"]``); the same command resumes.
   """
   import jax
 
@@ -157,18 +160,30 @@ def run(
           + (f"  physics failures {int(np.sum(metrics['physics_failures']))}"
              if np.sum(metrics.get("physics_failures", 0)) else "")
       )
-      if iteration % cfg.checkpoint_every == 0 or iteration == total:
+      out_of_time = time_limit_s is not None and time.time() - t_start >= time_limit_s and iteration < total
+      if iteration % cfg.checkpoint_every == 0 or iteration == total or out_of_time:
         ckpt.save_checkpoint(ckpt_dir, iteration, state,
                              {"config": cfg.name, "iteration": iteration}, keep=cfg.keep_checkpoints)
       if on_chunk is not None:
         on_chunk(iteration)
+      if out_of_time:
+        log(f"[train] time limit of {time_limit_s:.0f} s reached at iteration {iteration}/{total}: checkpointed; "
+            "run the same command again to continue")
+        break
   wall = time.time() - t_start
+  done_iterations = int(state.iteration)
 
   summary: dict[str, Any] = {
       "config": cfg.name,
-      "iterations": total,
+      "iterations": done_iterations,
+      "iterations_planned": total,
+      "stopped_early": done_iterations < total,
       "scenes": scenes,
-      "actions": total * scenes,
+      "actions": done_iterations * scenes,
+      "actions_per_s_after_first_chunk": ((done_iterations - start_iteration - cfg.train.iterations_per_chunk) * scenes
+                                          / max(time.time() - t_start - (first_chunk_s or 0.0), 1e-9)
+                                          if done_iterations - start_iteration > cfg.train.iterations_per_chunk
+                                          else None),
       "wall_s_this_process": wall,
       "first_chunk_s_incl_compile": first_chunk_s,
       "setup_s": t_start - t_compile,
@@ -215,14 +230,18 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--out", required=True, help="run folder (resumed if it holds checkpoints)")
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                       help="override a config field (dotted path or alias), repeatable")
+  parser.add_argument("--time-limit-s", type=float, default=None,
+                      help="stop (checkpointed, summarised) after the chunk that crosses this wall time; rerun resumes")
   args = parser.parse_args(argv)
   try:
+    if args.time_limit_s is not None and args.time_limit_s <= 0:
+      raise ValueError(f"--time-limit-s must be > 0 seconds, got {args.time_limit_s}")
     cfg = configs_lib.get_config(args.config, args.overrides)
   except ValueError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   try:
-    run(cfg, args.out)
+    run(cfg, args.out, time_limit_s=args.time_limit_s)
   except TrainingFailure as e:
     print(f"error: {e}", file=sys.stderr)
     return 3

@@ -99,3 +99,24 @@ def test_cli_rejects_bad_config_before_compiling(tmp_path):
 
 
 # The smoke config on the real MJX world (train -> checkpoint -> evaluate) is tests/test_evaluate.py.
+
+
+def test_time_limit_stops_checkpointed_and_the_same_command_finishes(tmp_path):
+  import dataclasses
+
+  sys.path.insert(0, os.path.join(ROOT, "tests"))
+  from test_dqn import toy_run_config
+  from toy_world import ToyWorld
+
+  from experiments import train
+  from mjx_grasp import checkpoint as ckpt
+
+  cfg = dataclasses.replace(toy_run_config(num_iterations=8), eval_iterations=0, q_map_figures=0, checkpoint_every=4)
+  out = str(tmp_path / "run")
+  summary = train.run(cfg, out, env=ToyWorld(), time_limit_s=1e-6, log=lambda s: None)
+  # Stopped after the first chunk (2 iterations), off the checkpoint_every=4 grid, yet checkpointed.
+  assert summary["stopped_early"] and summary["iterations"] == 2 and summary["iterations_planned"] == 8
+  assert ckpt.latest_checkpoint_step(os.path.join(out, "checkpoints")) == 2
+  summary = train.run(cfg, out, env=ToyWorld(), log=lambda s: None)
+  assert not summary["stopped_early"] and summary["iterations"] == 8
+  assert [json.loads(x)["iteration"] for x in open(os.path.join(out, "metrics.jsonl"))] == list(range(8))

@@ -19,6 +19,8 @@ def add_arguments(parser) -> None:
   parser.add_argument("--iters", type=int, default=10, help="iterations per timed chunk")
   parser.add_argument("--repeats", type=int, default=2, help="timed chunks per measurement (after a warm-up)")
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+  parser.add_argument("--skip-env-only", action="store_true",
+                      help="skip the world-only measurement (it compiles the physics once more)")
 
 
 def _time_chunk(fn, state, hparams, repeats):
@@ -59,13 +61,18 @@ def run(args) -> dict:
   result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
             "replay_bytes": replay_lib.nbytes(state.replay),
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network)}
-  for name, fn in (("end_to_end", trainer.run_chunk), ("network_only", trainer.learner_chunk),
-                   ("env_only", trainer.env_chunk)):
+  parts = [("end_to_end", trainer.run_chunk), ("network_only", trainer.learner_chunk)]
+  if not args.skip_env_only:
+    parts.append(("env_only", trainer.env_chunk))
+  for name, fn in parts:
     state, compile_s, best = _time_chunk(fn, state, hparams, args.repeats)
     result[name] = {"actions_per_s": n * b / best, "s_per_iteration": best / n, "compile_s": compile_s}
+    print(f"{name}: {n * b / best:,.1f} actions/s ({best / n:.3f} s per iteration of {b} scenes; "
+          f"compile + first call {compile_s:.1f} s)", flush=True)
   e2e = result["end_to_end"]["s_per_iteration"]
-  result["share_network"] = result["network_only"]["s_per_iteration"] / e2e
-  result["share_env"] = result["env_only"]["s_per_iteration"] / e2e
+  for name in ("network", "env"):
+    if f"{name}_only" in result:
+      result[f"share_{name}"] = result[f"{name}_only"]["s_per_iteration"] / e2e
   stats = None
   try:
     stats = jax.devices()[0].memory_stats()
