@@ -35,6 +35,7 @@ class CatchSettings:
 
   network: str = "rnn"
   hidden: int = 20
+  separate: bool = False
   num_envs: int = 64
   num_iterations: int = 1640
   truncation: int = 0
@@ -61,7 +62,7 @@ class CatchSettings:
 
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
                          wheel_radius=self.wheel_radius)
-    return TrainConfig(env=env, network=self.network, hidden=self.hidden, num_envs=self.num_envs,
+    return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate, num_envs=self.num_envs,
                        num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
                        lr_anneal=self.lr_anneal,
                        noise_decay_steps=self.noise_decay_steps)
@@ -202,7 +203,7 @@ def _grid_runner(settings: CatchSettings):
   from mjx_grasp.ball_catch.env import CatchEnv
 
   cfg = settings.train_config()
-  key = (cfg.env, cfg.network, cfg.hidden, settings.catch_radius)
+  key = (cfg.env, cfg.network, cfg.hidden, cfg.separate, settings.catch_radius)
   if key not in _GRID_RUNNERS:
     env = CatchEnv(cfg.env)
     network = make_network(cfg)

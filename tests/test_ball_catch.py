@@ -156,6 +156,34 @@ def test_bptt_gradient_matches_finite_differences():
   assert "context" not in ff_params["params"]
 
 
+def test_separate_hidden_layers_shapes_and_gradients():
+  """``separate=True``: critic and actor own a hidden layer each; each output's loss reaches only its own layer."""
+  net = ElmanActorCritic(hidden=3, separate=True)
+  h0 = net.initial_hidden((2,))
+  assert h0.shape == (2, 6)
+  params = net.init(jax.random.PRNGKey(1), net.initial_hidden(), jnp.zeros((2,)))
+  p = params["params"]
+  assert p["critic_input"]["kernel"].shape == (40, 3) and p["actor_context"]["kernel"].shape == (3, 3)
+  assert p["critic_output"]["kernel"].shape == (3, 1) and "output" not in p
+  signals = jnp.stack([jnp.linspace(-10, 10, 6), jnp.linspace(0, 40, 6)], -1)[:, None, :]  # (T=6, B=1, 2)
+  values, actors = ac.unroll(net, params, signals)
+  assert values.shape == actors.shape == (6, 1)
+  # Same starting outputs as the shared network: pessimistic critic, zero-torque actor (up to the hidden weights).
+  assert abs(float(actors[0, 0]) - 0.5) < 0.3 and float(values[0, 0]) < 0.5
+  g_v = jax.grad(lambda q: jnp.sum(ac.unroll(net, q, signals)[0]))(params)["params"]
+  g_a = jax.grad(lambda q: jnp.sum(ac.unroll(net, q, signals)[1]))(params)["params"]
+  for name in ("critic_input", "critic_context", "critic_output"):
+    assert float(jnp.max(jnp.abs(g_v[name]["kernel"]))) > 0 and float(jnp.max(jnp.abs(g_a[name]["kernel"]))) == 0
+  for name in ("actor_input", "actor_context", "actor_output"):
+    assert float(jnp.max(jnp.abs(g_a[name]["kernel"]))) > 0 and float(jnp.max(jnp.abs(g_v[name]["kernel"]))) == 0
+  # Feed-forward twin of the separate net: no context weights in either layer.
+  ff = ElmanActorCritic(hidden=3, separate=True, recurrent=False)
+  ff_p = ff.init(jax.random.PRNGKey(1), ff.initial_hidden(), jnp.zeros((2,)))["params"]
+  assert not any("context" in k for k in ff_p)
+  # The trainer builds it from its config.
+  assert ac.make_network(ac.TrainConfig(separate=True)).separate
+
+
 def test_td_targets_are_the_papers_rule():
   values = jnp.array([[0.2], [0.5], [0.4]])
   actors = jnp.array([[0.6], [0.3], [0.1]])

@@ -52,7 +52,8 @@ class TrainConfig:
   Attributes:
     env: the world.
     network: "rnn" (Elman) or "ff" (recurrence removed).
-    hidden: hidden units.
+    hidden: hidden units (per layer when ``separate``).
+    separate: separate critic and actor hidden layers (see networks.recurrent); False = the paper's shared one.
     num_envs: trials run in parallel per update (one shared network).
     num_iterations: updates; each runs one trial in every environment.
     truncation: BPTT truncation in control steps (0 = through the whole trial).
@@ -68,6 +69,7 @@ class TrainConfig:
   env: CatchEnvConfig = CatchEnvConfig()
   network: str = "rnn"
   hidden: int = 20
+  separate: bool = False
   num_envs: int = 64
   num_iterations: int = 1000
   truncation: int = 0
@@ -155,7 +157,7 @@ def torque_from_actor(actor, rnd, max_torque: float):
 
 
 def make_network(config: TrainConfig) -> ElmanActorCritic:
-  return ElmanActorCritic(hidden=config.hidden, recurrent=config.network == "rnn")
+  return ElmanActorCritic(hidden=config.hidden, recurrent=config.network == "rnn", separate=config.separate)
 
 
 def unroll(network: ElmanActorCritic, params, signals, truncation: int = 0):
