@@ -46,6 +46,7 @@ class CatchSettings:
   force_mode: str = "none"
   noise_decay_steps: float = 1e6
   wheel_radius: float = 0.4
+  resistance: str = "coulomb"
   lr: float = 0.003
   alpha: float = 10.0
   gamma: float = 0.9
@@ -61,7 +62,7 @@ class CatchSettings:
     from mjx_grasp.ball_catch.env import CatchEnvConfig
 
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
-                         wheel_radius=self.wheel_radius)
+                         wheel_radius=self.wheel_radius, resistance=self.resistance)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate, num_envs=self.num_envs,
                        num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
                        lr_anneal=self.lr_anneal,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -264,3 +265,21 @@ def test_cli_smoke_train_and_evaluate(tmp_path):
   assert payload["force"] == "constant" and set(payload["by_start"]) == {"-4", "-2", "+0", "+2", "+4"}
   assert 0.0 <= payload["catch_rate"] <= 1.0
   assert catch.main(["evaluate", "--checkpoint", str(tmp_path / "missing"), "--out", str(res)]) == 2
+
+
+def test_viscous_resistance_sets_a_terminal_speed():
+  env = CatchEnv(CatchEnvConfig(control_period=1, resistance="viscous"))
+  r, m, b = env.cfg.wheel_radius, env.cfg.robot_mass, env.cfg.resistance_torque
+
+  @functools.partial(jax.jit, static_argnums=0)
+  def drive(seconds):
+    s = env.reset_to(0.0, 12.0, 0.0)
+    s, _ = jax.lax.scan(lambda s, _: (env.step(s, 1.0), None), s, None, length=int(seconds / env.cfg.timestep))
+    return s.data.qvel[env.ROBOT]
+
+  # m dv/dt = tau / r - (b / r^2) v: v(t) = (tau r / b) (1 - exp(-t / (m r^2 / b))); 1 Nm -> 4 m/s, 0.8 s.
+  v_inf, tc = 1.0 * r / b, m * r * r / b
+  for t in (0.8, 4.0):
+    assert float(drive(t)) == pytest.approx(v_inf * (1 - math.exp(-t / tc)), rel=0.02)
+  with pytest.raises(ValueError, match="resistance"):
+    CatchEnvConfig(resistance="stiction")

@@ -38,6 +38,7 @@ from flax import struct
 from mujoco import mjx
 
 FORCE_MODES = ("none", "constant", "random")
+RESISTANCE_MODELS = ("coulomb", "viscous")
 TARGET_MODES = ("landing", "ball")
 
 
@@ -52,8 +53,12 @@ class CatchEnvConfig:
     wheel_radius: wheel radius (m) turning wheel torque into the driving force (our choice; 0.4 m gives
       2.5 N = 5 m/s^2 at 1 Nm, enough to cover the 20 m between the extreme start and landing points in a flight).
     max_torque: wheel torque limit (Nm).
-    resistance_torque: rolling resistance torque (Nm) opposing the motion.
-    resistance_smoothing: speed (m/s) over which the resistance ramps up from zero (tanh).
+    resistance: how the paper's "0.1 Nm resistance" acts: "coulomb" (a constant ``resistance_torque`` against
+      the motion, tanh-smoothed) or "viscous" (``resistance_torque`` Nm per rad/s of wheel speed, i.e.
+      resistance_torque * v / wheel_radius; at the defaults 1 Nm drives the robot to 4 m/s with a 0.8 s time
+      constant, so the torque sets a speed rather than an acceleration).
+    resistance_torque: the resistance (Nm for "coulomb", Nm s/rad for "viscous").
+    resistance_smoothing: speed (m/s) over which the Coulomb resistance ramps up from zero (tanh).
     launch_speed: ball launch speed (m/s).
     gravity: gravitational acceleration (m/s^2).
     landing_range: (min, max) landing distance from the launcher (m), sampled uniformly per trial.
@@ -72,6 +77,7 @@ class CatchEnvConfig:
   robot_mass: float = 0.5
   wheel_radius: float = 0.4
   max_torque: float = 1.0
+  resistance: str = "coulomb"
   resistance_torque: float = 0.1
   resistance_smoothing: float = 0.05
   launch_speed: float = 29.4
@@ -86,6 +92,8 @@ class CatchEnvConfig:
   def __post_init__(self):
     if self.force_mode not in FORCE_MODES:
       raise ValueError(f"force_mode={self.force_mode!r} is unknown; use one of {FORCE_MODES}.")
+    if self.resistance not in RESISTANCE_MODELS:
+      raise ValueError(f"resistance={self.resistance!r} is unknown; use one of {RESISTANCE_MODELS}.")
     if self.target not in TARGET_MODES:
       raise ValueError(f"target={self.target!r} is unknown; use one of {TARGET_MODES}.")
     if self.control_period < 1:
@@ -259,7 +267,10 @@ class CatchEnv:
     data, torque, external, landed, x_land = carry
     cfg = self.cfg
     v = data.qvel[self.ROBOT]
-    resistance = -cfg.resistance_torque * jnp.tanh(v / cfg.resistance_smoothing)
+    if cfg.resistance == "viscous":
+      resistance = -cfg.resistance_torque * v / cfg.wheel_radius  # Nm per rad/s of wheel speed
+    else:
+      resistance = -cfg.resistance_torque * jnp.tanh(v / cfg.resistance_smoothing)
     qfrc = jnp.zeros_like(data.qfrc_applied).at[self.ROBOT].set(
         (external + resistance) / cfg.wheel_radius)
     data = data.replace(ctrl=torque[None], qfrc_applied=qfrc)
