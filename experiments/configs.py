@@ -141,8 +141,8 @@ def smoke() -> RunConfig:
       phases=((0, 1), (2, 2)),
       reset_fraction=0.5,  # one scene per round: the CPU suite exercises partial auto-reset rounds
   )
-  # eval_iterations=0: the greedy-vs-random summary would compile the world twice more.
-  return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=0,
+  # The greedy-vs-random summary runs through the compiled training chunk: no extra compile.
+  return RunConfig(name="smoke", train=train, checkpoint_every=2, keep_checkpoints=2, eval_iterations=2,
                    q_map_figures=2)
 
 
@@ -157,16 +157,16 @@ def cpu() -> RunConfig:
       env=_env_config(64, **{"num_objects": 4, "settle_steps": 200,
                              "scene.object_pool": ("cube", "cube", "plank", "cylinder")}),
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
-      num_scenes=4, num_iterations=300, iterations_per_chunk=10,
+      num_scenes=4, num_iterations=200, iterations_per_chunk=10,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
-      phases=((0, 3), (150, 4)),
+      phases=((0, 3), (100, 4)),
       stop_on_physics_failure=False,
       # ~1.5 of the 4 episodes end per iteration (measured): fresh scenes one at a time waste the least physics.
       reset_fraction=0.25,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
-  # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over ~300 actions).
-  hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.995)
+  # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over 200 actions).
+  hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.992)
   return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=50, eval_iterations=20)
 
 

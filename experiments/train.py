@@ -196,20 +196,7 @@ def run(
         k: float(np.mean([r[k] for r in tail])) for k in ("grasp_success", "target_success", "push_ratio", "loss")
     }
   if cfg.eval_iterations > 0:
-    rng = jax.random.PRNGKey(cfg.seed + 1)
-    for policy in ("greedy", "random_grasp"):
-      res = jax.device_get(trainer.evaluate(state, hparams, rng, cfg.eval_iterations, policy))
-      grasps = float(np.sum(res["grasps"]))
-      summary[f"eval_{policy}"] = {
-          "grasps": grasps,
-          "grasp_success": float(np.sum(res["grasp_successes"]) / max(grasps, 1.0)),
-          "target_success_per_grasp": float(np.sum(res["target_successes"]) / max(grasps, 1.0)),
-          "push_ratio": float(np.sum(res["pushes"]) / (cfg.eval_iterations * scenes)),
-          "actions": cfg.eval_iterations * scenes,
-      }
-    summary["grasp_success_vs_random"] = (
-        summary["eval_greedy"]["grasp_success"] - summary["eval_random_grasp"]["grasp_success"]
-    )
+    summary.update(evaluate_policies(trainer, state, hparams, cfg.eval_iterations))
   try:
     from experiments import plots
 
@@ -222,6 +209,38 @@ def run(
   write_json_atomic(os.path.join(out, "summary.json"), summary)
   log(f"[train] done: {json.dumps({k: v for k, v in summary.items() if k.startswith('eval') or k == 'grasp_success_vs_random'})}")
   return summary
+
+
+def evaluate_policies(trainer, state, hparams, iterations: int) -> dict:
+  """Greedy policy vs random primitive-and-pixel, each for ``iterations`` actions per scene, no learning.
+
+  Both run through the trained state's own compiled chunk (``dqn.frozen_policy_hparams``), continuing the training
+  scenes (finished episodes restart from fresh scenes of the last phase); the returned states are discarded.
+  """
+  import jax
+
+  from mjx_grasp.agents import dqn
+
+  out: dict[str, Any] = {}
+  chunk = trainer.config.iterations_per_chunk
+  scenes = trainer.config.num_scenes
+  for name, epsilon in (("greedy", 0.0), ("random_pixel", 1.0)):
+    hp = dqn.frozen_policy_hparams(hparams, epsilon)
+    rows, s = [], state
+    for _ in range(-(-iterations // chunk)):
+      s, metrics = trainer.run_chunk(s, hp)  # parameters stay as trained (zero step); s is discarded after
+      rows.append(jax.device_get(metrics))
+    m = {k: np.concatenate([np.asarray(r[k]) for r in rows])[:iterations] for k in rows[0]}
+    grasps = float(np.sum(m["num_grasps"]))
+    out[f"eval_{name}"] = {
+        "grasps": grasps,
+        "grasp_success": float(np.sum(m["grasp_success"] * m["num_grasps"]) / max(grasps, 1.0)),
+        "target_success_per_grasp": float(np.sum(m["target_success"] * m["num_grasps"]) / max(grasps, 1.0)),
+        "push_ratio": float(np.mean(m["push_ratio"])),
+        "actions": iterations * scenes,
+    }
+  out["grasp_success_vs_random"] = out["eval_greedy"]["grasp_success"] - out["eval_random_pixel"]["grasp_success"]
+  return out
 
 
 def main(argv: list[str] | None = None) -> int:

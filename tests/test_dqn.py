@@ -185,3 +185,14 @@ def test_reset_fraction_is_validated_and_rounded_to_devices():
   assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=4, reset_fraction=0.25), 1) == 1
   assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=4, reset_fraction=0.25), 2) == 2
   assert dqn.fresh_scenes_per_round(dqn.TrainConfig(num_scenes=8, reset_fraction=1.0), 4) == 8
+
+
+def test_frozen_policy_chunk_keeps_parameters_and_explores_as_told(toy):
+  cfg, env, trainer, hp = toy
+  state = trainer.init(jax.random.PRNGKey(3), hp)
+  for epsilon in (0.0, 1.0):
+    out, metrics = trainer.run_chunk(state, dqn.frozen_policy_hparams(hp, epsilon))
+    for a, b in zip(jax.tree.leaves(state.params), jax.tree.leaves(out.params)):
+      np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(metrics["epsilon"], epsilon)
+  assert float(np.mean(metrics["push_ratio"])) > 0.0  # epsilon 1: random primitives, some pushes

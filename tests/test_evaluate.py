@@ -34,6 +34,10 @@ def test_smoke_trains_on_the_mjx_world(smoke_run):
   assert any("actions/s" in line and "ETA" in line for line in lines)
   for name in ("summary.json", "learning_curves.png", "config.json"):
     assert (out / name).exists(), name
+  # The greedy-vs-random summary ran through the training chunk without changing the trained parameters.
+  for policy in ("eval_greedy", "eval_random_pixel"):
+    assert summary[policy]["actions"] == cfg.eval_iterations * cfg.train.num_scenes
+  assert summary["eval_random_pixel"]["push_ratio"] > 0.0 and summary["eval_greedy"]["grasps"] >= 0
 
 
 def test_run_config_round_trips(smoke_run):

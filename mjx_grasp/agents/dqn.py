@@ -246,6 +246,15 @@ def make_optimizer(hparams: HParams) -> optax.GradientTransformation:
   )
 
 
+def frozen_policy_hparams(hparams: HParams, epsilon: float) -> HParams:
+  """Hyper-parameters that turn the training chunk into an evaluation: a fixed epsilon (0 = greedy, 1 = random
+  primitive and pixel) and no parameter change (zero step size and decay), so evaluating reuses the chunk's
+  compiled program instead of compiling the world once more. Discard the state the chunk returns."""
+  eps = jnp.full_like(jnp.asarray(hparams.epsilon_start, jnp.float32), epsilon)
+  zero = jnp.zeros_like(jnp.asarray(hparams.learning_rate, jnp.float32))
+  return hparams.replace(learning_rate=zero, weight_decay=zero, epsilon_start=eps, epsilon_end=eps)
+
+
 def epsilon_at(hparams: HParams, t: jax.Array) -> jax.Array:
   """VPG's schedule max(eps_start * eps_decay^t, eps_end)."""
   return jnp.maximum(hparams.epsilon_start * hparams.epsilon_decay ** t.astype(jnp.float32), hparams.epsilon_end)
@@ -264,9 +273,6 @@ def num_objects_at(phases: tuple[tuple[int, int], ...], t: jax.Array) -> jax.Arr
   for start, count in phases[1:]:
     n = jnp.where(t >= start, jnp.int32(count), n)
   return n
-
-
-EVAL_POLICIES = ("greedy", "random_grasp")
 
 
 def scene_mesh() -> Mesh:
@@ -348,9 +354,8 @@ class Trainer:
       are dicts of (iterations_per_chunk,) arrays, one value per iteration.
     train: pure ``train(rng, hparams) -> (state, metrics)`` (= init + scan of
       chunks); metrics are (num_iterations,) per key. jit/vmap it yourself.
-    evaluate: jitted ``evaluate(state, hparams, rng, num_iterations, policy)``
-      with ``policy`` "greedy" or "random_grasp" (static), no learning; returns
-      per-iteration metrics.
+    (To evaluate a policy without learning, run ``run_chunk`` with
+    ``frozen_policy_hparams``: the same compiled program.)
     learner_chunk, env_chunk: jitted variants of ``run_chunk`` doing only the
       network part (no physics) or only the physics (random actions, no
       network), for timing splits in the benchmark.
@@ -362,7 +367,6 @@ class Trainer:
   init: Callable
   run_chunk: Callable
   train: Callable
-  evaluate: Callable
   learner_chunk: Callable
   env_chunk: Callable
   q_maps: Callable
@@ -650,52 +654,11 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     rs, metrics = jax.lax.scan(lambda s, _: chunk_impl(s, hparams), rs, None, length=config.num_chunks)
     return rs, jax.tree.map(lambda m: m.reshape((-1,) + m.shape[2:]), metrics)
 
-  def evaluate_impl(rs, hparams, rng, num_iterations, random_grasp):
-    """Runs a policy without learning from freshly reset scenes of the last phase.
-
-    ``random_grasp`` is traced (0: greedy, 1: random-pixel grasps), so both policies share one compiled
-    program: the world compiles once, and the greedy forward pass is cheap next to the physics.
-    """
-    t_last = jnp.int32(phases[-1][0])
-
-    def body(carry, _):
-      state, rng = carry
-      rng, k_act, k_step, k_reset = jax.random.split(rng, 4)
-      qp, qg = q_maps(rs.params, rs.net_state, *obs_arrays(state.obs))
-      greedy, _, _ = choose(qp, qg, k_act, jnp.float32(0.0))
-      action = jax.tree.map(lambda r, g: jnp.where(random_grasp, r, g), random_actions(k_act, B, True), greedy)
-      stepped = step_batch(state, action, k_step, hparams)
-      done = stepped.done.astype(bool)
-      state = auto_reset_batch(stepped, done, k_reset, t_last)
-      info = stepped.info
-      grasp = jnp.asarray(info["grasp"], jnp.float32)
-      out = {
-          "grasps": jnp.sum(grasp),
-          "grasp_successes": jnp.sum(jnp.asarray(info["grasp_success"], jnp.float32) * grasp),
-          "target_successes": jnp.sum(jnp.asarray(info["target_grasped"], jnp.float32) * grasp),
-          "pushes": jnp.sum(jnp.asarray(info["push"], jnp.float32)),
-          "physics_ok": jnp.all(jnp.asarray(info["physics_ok"]).astype(bool)).astype(jnp.float32),
-      }
-      return (state, rng), out
-
-    k0, rng = jax.random.split(rng)
-    state = reset_batch(k0, t_last)
-    _, out = jax.lax.scan(body, (state, rng), None, length=num_iterations)
-    return out
-
-  evaluate_jit = jax.jit(evaluate_impl, static_argnums=(3,))
-
-  def evaluate(rs, hparams, rng, num_iterations: int, policy: str):
-    if policy not in EVAL_POLICIES:
-      raise ValueError(f"policy {policy!r} unknown; use one of {EVAL_POLICIES}")
-    return evaluate_jit(rs, hparams, rng, num_iterations, jnp.bool_(policy == "random_grasp"))
-
   return Trainer(
       config=config, env=env, network=network,
       init=jax.jit(init),
       run_chunk=jax.jit(chunk_impl),
       train=train,
-      evaluate=evaluate,
       learner_chunk=jax.jit(functools.partial(chunk_impl, simulate=False, learn=True)),
       env_chunk=jax.jit(functools.partial(chunk_impl, simulate=True, learn=False)),
       q_maps=jax.jit(q_maps),
