@@ -9,7 +9,8 @@
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at TRAIN_BATCH scenes (pool POOL)
-#   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL) and its evaluation
+#   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
+#   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
@@ -83,7 +84,8 @@ for s in "$@"; do
       stage train-paper ${PAPER_S:-420} $PY -m experiments.train --config paper --out "$WORK/paper" \
         --set train.num_iterations=${PAPER_ITERS:-2500} --set train.iterations_per_chunk=$PAPER_CHUNK \
         --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=0 --set q_map_figures=2 \
-        "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-}
+        "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-} ;;
+    eval-paper)
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
     catch)
