@@ -83,7 +83,7 @@ for s in "$@"; do
       # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.
       stage train-paper ${PAPER_S:-420} $PY -m experiments.train --config paper --out "$WORK/paper" \
         --set train.num_iterations=${PAPER_ITERS:-2500} --set train.iterations_per_chunk=$PAPER_CHUNK \
-        --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=0 --set q_map_figures=2 \
+        --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$PAPER_CHUNK --set q_map_figures=2 \
         "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-} ;;
     eval-paper)
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
