@@ -63,8 +63,8 @@ class CatchSettings:
 
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
                          wheel_radius=self.wheel_radius, resistance=self.resistance)
-    return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate, num_envs=self.num_envs,
-                       num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
+    return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate,
+                       num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
                        lr_anneal=self.lr_anneal,
                        noise_decay_steps=self.noise_decay_steps)
 

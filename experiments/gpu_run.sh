@@ -8,7 +8,7 @@
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
-#   bench-train        end-to-end trainer actions/s at TRAIN_BATCH scenes (pool POOL)
+#   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides

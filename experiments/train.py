@@ -172,6 +172,7 @@ def run(
         break
   wall = time.time() - t_start
   done_iterations = int(state.iteration)
+  steady_iterations = done_iterations - start_iteration - cfg.train.iterations_per_chunk  # after the compile
 
   summary: dict[str, Any] = {
       "config": cfg.name,
@@ -180,10 +181,8 @@ def run(
       "stopped_early": done_iterations < total,
       "scenes": scenes,
       "actions": done_iterations * scenes,
-      "actions_per_s_after_first_chunk": ((done_iterations - start_iteration - cfg.train.iterations_per_chunk) * scenes
-                                          / max(time.time() - t_start - (first_chunk_s or 0.0), 1e-9)
-                                          if done_iterations - start_iteration > cfg.train.iterations_per_chunk
-                                          else None),
+      "actions_per_s_after_first_chunk": (steady_iterations * scenes / max(wall - first_chunk_s, 1e-9)
+                                          if steady_iterations > 0 else None),
       "wall_s_this_process": wall,
       "first_chunk_s_incl_compile": first_chunk_s,
       "setup_s": t_start - t_compile,

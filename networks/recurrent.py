@@ -26,13 +26,6 @@ def _output_bias(key, shape, dtype=jnp.float32):
   return jnp.array([-2.0, 0.0], dtype)[: shape[0]]
 
 
-def _bias(value):
-  def init(key, shape, dtype=jnp.float32):
-    del key
-    return jnp.full(shape, value, dtype)
-  return init
-
-
 class ElmanActorCritic(nn.Module):
   """One step of the Elman actor-critic.
 
@@ -65,9 +58,9 @@ class ElmanActorCritic(nn.Module):
       return h_t, out[..., 0], out[..., 1]
     h_c = self._layer(x_t, h_tm1[..., :self.hidden], "critic_")
     h_a = self._layer(x_t, h_tm1[..., self.hidden:], "actor_")
-    # Same starting outputs as the shared net: V ~ 0.12, a = 0.5.
-    v = nn.sigmoid(nn.Dense(1, name="critic_output", bias_init=_bias(-2.0))(h_c))[..., 0]
-    a = nn.sigmoid(nn.Dense(1, name="actor_output", bias_init=_bias(0.0))(h_a))[..., 0]
+    # Same starting outputs as the shared net: V ~ 0.12 (_output_bias's first entry), a = 0.5 (zero bias).
+    v = nn.sigmoid(nn.Dense(1, name="critic_output", bias_init=_output_bias)(h_c))[..., 0]
+    a = nn.sigmoid(nn.Dense(1, name="actor_output")(h_a))[..., 0]
     return jnp.concatenate([h_c, h_a], axis=-1), v, a
 
   @property
