@@ -53,6 +53,8 @@ class CatchSettings:
   sigma: float = 2.0
   force_magnitude: float = 0.5
   noise_corr: float = 0.0
+  sigma_end_ratio: float = 1.0
+  critic_warmup: float = 0.0
   catch_radius: float = 0.5
   seed: int = 0
   log_every: int = 410
@@ -72,7 +74,8 @@ class CatchSettings:
     from mjx_grasp.agents.actor_critic import HParams
 
     return HParams(lr=self.lr, alpha=self.alpha, gamma=self.gamma, sigma=self.sigma,
-                   force_magnitude=self.force_magnitude, noise_corr=self.noise_corr)
+                   force_magnitude=self.force_magnitude, noise_corr=self.noise_corr,
+                   sigma_end_ratio=self.sigma_end_ratio, critic_warmup=self.critic_warmup)
 
 
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -516,7 +519,7 @@ def _plot_random_force(examples, path: str) -> None:
   plt.close(fig)
 
 
-SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr")
+SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr", "sigma_end_ratio", "critic_warmup")
 
 
 def _parse_grid(pairs: list[str]) -> dict[str, list[float]]:

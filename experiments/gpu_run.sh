@@ -11,6 +11,8 @@
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
+#   catch-explore      ball-catch sweeps (CATCH_GRID x 2 seeds, one vmapped call each) for each static variant of
+#                      CATCH_VARIANTS (';'-separated lists of --set overrides), CATCH_EXPLORE_S s each
 #   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
@@ -88,6 +90,16 @@ for s in "$@"; do
     eval-paper)
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
+    catch-explore)
+      IFS=';' read -ra variants <<< "${CATCH_VARIANTS:-num_envs=256;num_envs=256 separate=true;num_envs=256 resistance=viscous;num_envs=256 num_iterations=4920 noise_decay_steps=3e6}"
+      i=0
+      for v in "${variants[@]}"; do
+        i=$((i + 1))
+        echo "variant $i: $v" > "$WORK/catch-explore-$i.setting"
+        stage catch-explore-$i ${CATCH_EXPLORE_S:-90} $PY -m experiments.catch sweep --seeds 2 \
+          --grid ${CATCH_GRID:-lr=1e-3,3e-3 sigma_end_ratio=1,0.25 critic_warmup=0,400} --set $v \
+          --out "$WORK/catch_explore_$i.json"
+      done ;;
     catch)
       stage catch ${CATCH_REPRO_S:-300} $PY -m experiments.catch reproduce --out "$WORK/catch" \
         --seeds ${CATCH_SEEDS:-3} ${CATCH_SET:+--set $CATCH_SET} ;;

@@ -106,7 +106,12 @@ class TrainConfig:
 
 @struct.dataclass
 class HParams:
-  """Traced settings: vmap these to sweep. r_max follows gamma: 0.9 (1 - gamma)."""
+  """Traced settings: vmap these to sweep. r_max follows gamma: 0.9 (1 - gamma).
+
+  Beyond the paper (defaults keep it exact): ``sigma_end_ratio`` narrows the reward over training (see
+  ``env_params``); ``critic_warmup`` updates train the critic alone before the actor's targets count, so the
+  actor's credit alpha r_hat rnd comes from a critic that already predicts something.
+  """
 
   lr: jax.Array | float = 1e-2
   alpha: jax.Array | float = 1.0
@@ -114,9 +119,17 @@ class HParams:
   sigma: jax.Array | float = 2.0
   force_magnitude: jax.Array | float = 0.5
   noise_corr: jax.Array | float = 0.0
+  sigma_end_ratio: jax.Array | float = 1.0
+  critic_warmup: jax.Array | float = 0.0
 
-  def env_params(self) -> CatchParams:
-    return CatchParams(sigma=self.sigma, r_max=0.9 * (1.0 - self.gamma), force_magnitude=self.force_magnitude)
+  def env_params(self, progress=0.0) -> CatchParams:
+    """The world's parameters at ``progress`` = iteration / num_iterations of training (0 = start, the paper's).
+
+    The reward width shrinks geometrically from ``sigma`` to ``sigma * sigma_end_ratio`` over training
+    (1.0 = constant, the paper's): a flat-topped sigma = 2 m reward barely tells a 0.5 m miss from a catch.
+    """
+    sigma = self.sigma * jnp.power(self.sigma_end_ratio, progress)
+    return CatchParams(sigma=sigma, r_max=0.9 * (1.0 - self.gamma), force_magnitude=self.force_magnitude)
 
 
 @struct.dataclass
@@ -196,14 +209,16 @@ def td_targets(values, actors, reward, rnd, lands, gamma, alpha):
   return v_target, a_target, jax.lax.stop_gradient(td_error)
 
 
-def actor_critic_loss(network, params, traj: Trajectory, gamma, alpha, truncation: int = 0):
-  """Squared error to the stop-gradient targets, summed over the trial, averaged over trials (BPTT)."""
+def actor_critic_loss(network, params, traj: Trajectory, gamma, alpha, truncation: int = 0, actor_weight=1.0):
+  """Squared error to the stop-gradient targets, summed over the trial, averaged over trials (BPTT).
+
+  ``actor_weight`` scales the actor's term (0 during a critic-only warm-up)."""
   values, actors = unroll(network, params, traj.signals, truncation)
   v_target, a_target, td_error = td_targets(values, actors, traj.reward, traj.rnd, traj.lands, gamma, alpha)
   mask = traj.active.astype(jnp.float32)
   critic = 0.5 * jnp.sum(mask * (v_target - values[:-1]) ** 2, axis=0)
   actor = 0.5 * jnp.sum(mask * (a_target - actors[:-1]) ** 2, axis=0)
-  loss = jnp.mean(critic + actor)
+  loss = jnp.mean(critic + actor_weight * actor)
   aux = {"critic_loss": jnp.mean(critic), "actor_loss": jnp.mean(actor),
          "td_abs": jnp.sum(mask * jnp.abs(td_error)) / jnp.maximum(jnp.sum(mask), 1.0)}
   return loss, aux
@@ -290,12 +305,14 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
 
   def update(ts: TrainState, hparams: HParams):
     rng, k_reset, k_noise = jax.random.split(ts.rng, 3)
-    env_params = hparams.env_params()
+    progress = ts.iteration.astype(jnp.float32) / config.num_iterations
+    env_params = hparams.env_params(progress)
     noise = noise_scale(config, ts.iteration.astype(jnp.float32) * config.sim_steps_per_iteration)
     state0 = reset(jax.random.split(k_reset, config.num_envs), env_params)
     traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params, hparams.noise_corr)
+    actor_weight = (ts.iteration.astype(jnp.float32) >= hparams.critic_warmup).astype(jnp.float32)
     grad_fn = jax.grad(lambda p: actor_critic_loss(network, p, traj, hparams.gamma, hparams.alpha,
-                                                   config.truncation), has_aux=True)
+                                                   config.truncation, actor_weight), has_aux=True)
     grads, aux = grad_fn(ts.params)
     optimiser = make_optimiser(config, hparams.lr)
     updates, opt_state = optimiser.update(grads, ts.opt_state, ts.params)
@@ -311,6 +328,7 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
         "catch_rate": jnp.mean(caught.astype(jnp.float32)),
         "abs_error_m": jnp.mean(err),
         "noise": noise,
+        "sigma": jnp.asarray(env_params.sigma, jnp.float32),
         **aux,
     }
     return TrainState(params=params, opt_state=opt_state, iteration=ts.iteration + 1, rng=rng), metrics
