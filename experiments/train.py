@@ -195,7 +195,9 @@ def run(
         k: float(np.mean([r[k] for r in tail])) for k in ("grasp_success", "target_success", "push_ratio", "loss")
     }
   if cfg.eval_iterations > 0:
+    t_eval = time.time()
     summary.update(evaluate_policies(trainer, state, hparams, cfg.eval_iterations))
+    summary["eval_s"] = time.time() - t_eval
   try:
     from experiments import plots
 
