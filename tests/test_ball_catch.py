@@ -216,8 +216,7 @@ def short_training():
   cfg = ac.TrainConfig(env=env_cfg, num_envs=16, num_iterations=SHORT_ITERS,
                        noise_decay_steps=SHORT_ITERS * env_cfg.horizon * env_cfg.control_period)
   train = ac.make_train(cfg)
-  hp = ac.HParams(lr=jnp.array([3e-3, 3e-3, 0.0]), alpha=jnp.full(3, 10.0), gamma=jnp.full(3, 0.9),
-                  sigma=jnp.full(3, 2.0), force_magnitude=jnp.full(3, 0.5), noise_corr=jnp.zeros(3))
+  hp = ac.HParams(lr=jnp.array([3e-3, 3e-3, 0.0]), alpha=10.0).broadcast(3)
   rngs = jax.vmap(jax.random.PRNGKey)(jnp.array([0, 1, 0]))
   state, metrics = jax.jit(jax.vmap(train))(rngs, hp)
   return jax.device_get((state, metrics))
@@ -283,3 +282,28 @@ def test_viscous_resistance_sets_a_terminal_speed():
     assert float(drive(t)) == pytest.approx(v_inf * (1 - math.exp(-t / tc)), rel=0.02)
   with pytest.raises(ValueError, match="resistance"):
     CatchEnvConfig(resistance="stiction")
+
+
+def test_critic_warmup_and_reward_width_schedule():
+  """Beyond the paper: during ``critic_warmup`` only the critic learns; ``sigma_end_ratio`` narrows the reward."""
+  net, params, traj = _tiny_problem()
+  loss = lambda p, w: ac.actor_critic_loss(net, p, traj, 0.9, 3.0, actor_weight=w)[0]
+  g_full, g_critic = jax.grad(loss)(params, 1.0), jax.grad(loss)(params, 0.0)
+  # The shared output layer's columns are (critic, actor): with the actor's term off its column gets no gradient.
+  out_full, out_critic = (np.asarray(g["params"]["output"]["kernel"]) for g in (g_full, g_critic))
+  assert np.abs(out_full[:, 1]).max() > 0 and np.abs(out_critic[:, 1]).max() == 0
+  np.testing.assert_allclose(out_critic[:, 0], out_full[:, 0], rtol=1e-6)
+  hp = ac.HParams(sigma=2.0, sigma_end_ratio=0.25)
+  assert float(hp.env_params(0.0).sigma) == pytest.approx(2.0)
+  assert float(hp.env_params(0.5).sigma) == pytest.approx(1.0)
+  assert float(hp.env_params(1.0).sigma) == pytest.approx(0.5)
+  assert float(ac.HParams().env_params(0.7).sigma) == pytest.approx(2.0)  # the paper's: constant
+  # In the trainer: the logged reward width follows the schedule, and a warm-up leaves the actor's output weights
+  # alone while the critic's move.
+  cfg = ac.TrainConfig(env=CatchEnvConfig(control_period=20), num_envs=2, num_iterations=4, hidden=4)
+  train = ac.make_train(cfg)
+  state, m = jax.jit(train)(jax.random.PRNGKey(0), ac.HParams(sigma_end_ratio=0.25, critic_warmup=4.0))
+  np.testing.assert_allclose(np.asarray(m["sigma"]), 2.0 * 0.25 ** (np.arange(4) / 4), rtol=1e-5)
+  init = jax.jit(train.init)(jax.random.PRNGKey(0), ac.HParams())
+  moved = np.abs(np.asarray(state.params["params"]["output"]["kernel"] - init.params["params"]["output"]["kernel"]))
+  assert moved[:, 0].max() > 0 and moved[:, 1].max() == 0  # the critic's column moved, the actor's did not

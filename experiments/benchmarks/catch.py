@@ -39,9 +39,7 @@ def run(args) -> dict:
   if args.sweep:
     # Seeds x a log-spaced learning-rate grid: different traced settings, one compiled call.
     lrs = jnp.asarray(np.geomspace(1e-3, 3e-2, n_settings), jnp.float32)
-    hparams = HParams(lr=lrs, alpha=jnp.ones(n_settings), gamma=jnp.full(n_settings, 0.9),
-                      sigma=jnp.full(n_settings, 2.0), force_magnitude=jnp.full(n_settings, 0.5),
-                      noise_corr=jnp.zeros(n_settings))
+    hparams = HParams(lr=lrs, alpha=1.0).broadcast(n_settings)
     rngs = jax.vmap(jax.random.PRNGKey)(jnp.arange(n_settings))
     fn = jax.jit(jax.vmap(train))
   else:

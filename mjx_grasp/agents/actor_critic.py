@@ -122,6 +122,10 @@ class HParams:
   sigma_end_ratio: jax.Array | float = 1.0
   critic_warmup: jax.Array | float = 0.0
 
+  def broadcast(self, n: int) -> "HParams":
+    """Every setting as an (n,) float32 array (scalars repeated), ready for ``jax.vmap`` over n runs."""
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n,)), self)
+
   def env_params(self, progress=0.0) -> CatchParams:
     """The world's parameters at ``progress`` = iteration / num_iterations of training (0 = start, the paper's).
 
