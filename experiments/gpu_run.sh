@@ -31,7 +31,7 @@ else
 fi
 # A persistent compilation cache: a later stage (or call, on a still-warm machine) that compiles the same program
 # reuses it instead of compiling again.
-export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false MUJOCO_GL=egl \
+export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false MUJOCO_GL=disable \
   JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache} JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
 PY=python3
 POOL=${POOL:-}   # comma list of shapes for the trainer's object pool ('' = the config's, the whole block set)

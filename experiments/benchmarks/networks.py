@@ -46,17 +46,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="override the device peak (TFLOP/s) used for the fraction, for every dtype")
 
 
-def _flops(compiled: Any) -> float | None:
-  """Total FLOPs of a compiled XLA executable; cost_analysis() is a dict on new jax, a list of dicts on old."""
-  try:
-    cost = compiled.cost_analysis()
-  except Exception:  # some backends do not implement it
-    return None
-  if isinstance(cost, (list, tuple)):
-    cost = cost[0] if cost else None
-  if not cost or "flops" not in cost:
-    return None
-  return float(cost["flops"])
+def _flops(lowered: Any, compiled: Any) -> float | None:
+  """Total FLOPs of a jitted program.
+
+  From the lowered (pre-optimisation) HLO first: after GPU compilation the convolutions are cuDNN custom calls,
+  which XLA's cost analysis counts as zero (measured on an H100: 12 of the ~535 GFLOP of a ResNet-50 Q-map
+  inference), so the compiled count is only a fallback. ``cost_analysis()`` is a dict on new jax, a list of
+  dicts on old.
+  """
+  for stage in (lowered, compiled):
+    try:
+      cost = stage.cost_analysis()
+    except Exception:  # some backends / jax versions do not implement it
+      continue
+    if isinstance(cost, (list, tuple)):
+      cost = cost[0] if cost else None
+    if cost and cost.get("flops"):
+      return float(cost["flops"])
+  return None
 
 
 def _time(fn, args, iters: int, warmup: int) -> float:
@@ -111,10 +118,11 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
 
   # Inference: all R rotations of B scenes through the trunk as one batch of B * R canvases.
   t0 = time.perf_counter()
-  infer = jax.jit(net.apply).lower(variables, colour, depth, mask).compile()
+  infer_lowered = jax.jit(net.apply).lower(variables, colour, depth, mask)
+  infer = infer_lowered.compile()
   result["infer_compile_s"] = round(time.perf_counter() - t0, 2)
   sec = _time(infer, (variables, colour, depth, mask), args.iters, args.warmup)
-  flops = _flops(infer)
+  flops = _flops(infer_lowered, infer)
   result["infer_ms_per_call"] = round(sec * 1e3, 3)
   result["inferences_per_s"] = round(b / sec, 2)
   if flops is not None:
@@ -168,7 +176,8 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
 
     state = (variables["params"], variables.get("batch_stats"), opt_state)
     t0 = time.perf_counter()
-    step = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state).compile()
+    step_lowered = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state)
+    step = step_lowered.compile()
     result["train_compile_s"] = round(time.perf_counter() - t0, 2)
     for _ in range(args.warmup):
       state = step(*state)[:3]
@@ -182,7 +191,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     result["sgd_ms_per_step"] = round(sec * 1e3, 3)
     result["sgd_batch_scenes"] = b
     result["sgd_final_loss"] = float(loss)
-    flops = _flops(step)
+    flops = _flops(step_lowered, step)
     if flops is not None:
       result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
       achieved = flops / sec / 1e12
