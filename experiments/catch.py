@@ -59,6 +59,10 @@ class CatchSettings:
   seed: int = 0
   log_every: int = 410
 
+  def __post_init__(self):
+    check_traced_setting("sigma_end_ratio", self.sigma_end_ratio)
+    check_traced_setting("critic_warmup", self.critic_warmup, self.num_iterations)
+
   def train_config(self):
     from mjx_grasp.agents.actor_critic import TrainConfig
     from mjx_grasp.ball_catch.env import CatchEnvConfig
@@ -76,6 +80,19 @@ class CatchSettings:
     return HParams(lr=self.lr, alpha=self.alpha, gamma=self.gamma, sigma=self.sigma,
                    force_magnitude=self.force_magnitude, noise_corr=self.noise_corr,
                    sigma_end_ratio=self.sigma_end_ratio, critic_warmup=self.critic_warmup)
+
+
+def check_traced_setting(key: str, value: float, num_iterations: int | None = None) -> None:
+  """Rejects values of the settings beyond the paper that would silently ruin a run (traced, so not checkable
+  inside the compiled trainer)."""
+  if key == "sigma_end_ratio" and not value > 0:
+    raise ValueError(f"sigma_end_ratio={value} must be > 0 (the reward width ends at sigma * sigma_end_ratio; "
+                     "1 keeps it constant, the paper's).")
+  if key == "critic_warmup" and value < 0:
+    raise ValueError(f"critic_warmup={value} must be >= 0 updates (0 = no warm-up, the paper's).")
+  if key == "critic_warmup" and num_iterations is not None and value >= num_iterations:
+    raise ValueError(f"critic_warmup={value} >= num_iterations={num_iterations}: the actor would never learn; "
+                     "use fewer warm-up updates.")
 
 
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -530,6 +547,8 @@ def _parse_grid(pairs: list[str]) -> dict[str, list[float]]:
       raise ValueError(f"--grid {pair!r}: use key=v1,v2,... with key one of {', '.join(SWEEPABLE)} (traced "
                        f"settings; change static ones with --set).")
     grid[key] = [float(v) for v in values.split(",")]
+    for v in grid[key]:
+      check_traced_setting(key, v)
   return grid
 
 
@@ -542,15 +561,20 @@ def cmd_sweep(args) -> int:
   import jax.numpy as jnp
 
   from experiments.common import device_info, write_json_atomic
-  from mjx_grasp.agents.actor_critic import HParams, catch_stats, make_train, rollout
+  from mjx_grasp.agents.actor_critic import catch_stats, make_train, rollout
 
   settings = make_settings(args.config, parse_overrides(args.set))
   grid = _parse_grid(args.grid)
   combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] or [{}]
   rows = [(c, seed) for c in combos for seed in range(args.seeds)]
   base = dataclasses.asdict(settings)
-  hp = HParams(**{k: jnp.asarray([float({**base, **c}[k]) for c, _ in rows], jnp.float32)
-                  for k in SWEEPABLE})
+  for c in combos:
+    if "critic_warmup" in c:
+      check_traced_setting("critic_warmup", c["critic_warmup"], settings.num_iterations)
+  # One row per run; settings not in the grid come from --set / the config, broadcast over the rows.
+  hp = dataclasses.replace(settings.hparams(),
+                           **{k: jnp.asarray([c[k] for c, _ in rows], jnp.float32) for k in grid}
+                           ).broadcast(len(rows))
   rngs = jax.vmap(jax.random.PRNGKey)(jnp.asarray([settings.seed + seed for _, seed in rows]))
   train = make_train(settings.train_config(), catch_radius=settings.catch_radius)
   env, network = train.env, train.network

@@ -169,7 +169,7 @@ def cpu() -> RunConfig:
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
   # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over 200 actions).
   hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.992)
-  # 20 evaluation iterations per policy (80 actions each, ~80 s for both on 2 cores): with 10 the random policy
+  # 20 evaluation iterations per policy (80 actions each, ~90 s for both on 2 cores): with 10 the random policy
   # made only 18 grasps and the measured gap shrank to 0.31 vs 0.17 grasp success (0.39 vs 0.08 with 20).
   return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=50, eval_iterations=20)
 

@@ -197,7 +197,7 @@ def run(
   if cfg.eval_iterations > 0:
     t_eval = time.time()
     summary.update(evaluate_policies(trainer, state, hparams, cfg.eval_iterations))
-    summary["eval_s"] = time.time() - t_eval
+    summary["wall_s_evaluation"] = time.time() - t_eval
   try:
     from experiments import plots
 

@@ -298,12 +298,29 @@ def test_critic_warmup_and_reward_width_schedule():
   assert float(hp.env_params(0.5).sigma) == pytest.approx(1.0)
   assert float(hp.env_params(1.0).sigma) == pytest.approx(0.5)
   assert float(ac.HParams().env_params(0.7).sigma) == pytest.approx(2.0)  # the paper's: constant
-  # In the trainer: the logged reward width follows the schedule, and a warm-up leaves the actor's output weights
-  # alone while the critic's move.
+  # In the trainer, two runs vmapped: a warm-up longer than the run (4 of 4 updates) and one that ends (2 of 4).
+  # The logged reward width follows its schedule; the noise schedule waits for the warm-up's end; during the
+  # warm-up the actor's output weights stay put while the critic's move, and after it the actor's move too.
   cfg = ac.TrainConfig(env=CatchEnvConfig(control_period=20), num_envs=2, num_iterations=4, hidden=4)
   train = ac.make_train(cfg)
-  state, m = jax.jit(train)(jax.random.PRNGKey(0), ac.HParams(sigma_end_ratio=0.25, critic_warmup=4.0))
-  np.testing.assert_allclose(np.asarray(m["sigma"]), 2.0 * 0.25 ** (np.arange(4) / 4), rtol=1e-5)
+  hp = ac.HParams(sigma_end_ratio=0.25, critic_warmup=jnp.array([4.0, 2.0])).broadcast(2)
+  state, m = jax.jit(jax.vmap(train))(jnp.stack([jax.random.PRNGKey(0)] * 2), hp)
+  np.testing.assert_allclose(np.asarray(m["sigma"][0]), 2.0 * 0.25 ** (np.arange(4) / 4), rtol=1e-5)
+  np.testing.assert_array_equal(np.asarray(m["actor_weight"]), [[0, 0, 0, 0], [0, 0, 1, 1]])
+  steps = cfg.sim_steps_per_iteration
+  expected_noise = [float(ac.noise_scale(cfg, max(i - 2, 0) * steps)) for i in range(4)]
+  np.testing.assert_allclose(np.asarray(m["noise"][1]), expected_noise, rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(m["noise"][0]), 2.0, rtol=1e-6)
   init = jax.jit(train.init)(jax.random.PRNGKey(0), ac.HParams())
-  moved = np.abs(np.asarray(state.params["params"]["output"]["kernel"] - init.params["params"]["output"]["kernel"]))
-  assert moved[:, 0].max() > 0 and moved[:, 1].max() == 0  # the critic's column moved, the actor's did not
+  moved = np.abs(np.asarray(state.params["params"]["output"]["kernel"])
+                 - np.asarray(init.params["params"]["output"]["kernel"])[None])
+  assert moved[0, :, 0].max() > 0 and moved[0, :, 1].max() == 0  # warm-up: the critic's column moved, not the actor's
+  assert moved[1, :, 1].max() > 0  # after the warm-up the actor learns
+  # Values that would silently ruin a run fail before any compile, naming the setting.
+  from experiments.catch import CatchSettings, _parse_grid
+  with pytest.raises(ValueError, match="sigma_end_ratio=0.0 must be > 0"):
+    CatchSettings(sigma_end_ratio=0.0)
+  with pytest.raises(ValueError, match="actor would never learn"):
+    CatchSettings(critic_warmup=1640.0)
+  with pytest.raises(ValueError, match="critic_warmup=-1.0 must be >= 0"):
+    _parse_grid(["critic_warmup=-1"])

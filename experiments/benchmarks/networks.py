@@ -46,15 +46,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="override the device peak (TFLOP/s) used for the fraction, for every dtype")
 
 
-def _flops(lowered: Any, compiled: Any) -> float | None:
-  """Total FLOPs of a jitted program.
+def _flops(lowered: Any, compiled: Any) -> tuple[float | None, str | None]:
+  """Total FLOPs of a jitted program and where they were counted ("lowered" or "compiled").
 
   From the lowered (pre-optimisation) HLO first: after GPU compilation the convolutions are cuDNN custom calls,
-  which XLA's cost analysis counts as zero (measured on an H100: 12 of the ~535 GFLOP of a ResNet-50 Q-map
+  which XLA's cost analysis counts as zero (measured on an H100: 12 of the 542 GFLOP of a ResNet-50 Q-map
   inference), so the compiled count is only a fallback. ``cost_analysis()`` is a dict on new jax, a list of
   dicts on old.
   """
-  for stage in (lowered, compiled):
+  for source, stage in (("lowered", lowered), ("compiled", compiled)):
     try:
       cost = stage.cost_analysis()
     except Exception:  # some backends / jax versions do not implement it
@@ -62,8 +62,8 @@ def _flops(lowered: Any, compiled: Any) -> float | None:
     if isinstance(cost, (list, tuple)):
       cost = cost[0] if cost else None
     if cost and cost.get("flops"):
-      return float(cost["flops"])
-  return None
+      return float(cost["flops"]), source
+  return None, None
 
 
 def _time(fn, args, iters: int, warmup: int) -> float:
@@ -122,7 +122,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   infer = infer_lowered.compile()
   result["infer_compile_s"] = round(time.perf_counter() - t0, 2)
   sec = _time(infer, (variables, colour, depth, mask), args.iters, args.warmup)
-  flops = _flops(infer_lowered, infer)
+  flops, result["flops_source"] = _flops(infer_lowered, infer)
   result["infer_ms_per_call"] = round(sec * 1e3, 3)
   result["inferences_per_s"] = round(b / sec, 2)
   if flops is not None:
@@ -191,7 +191,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     result["sgd_ms_per_step"] = round(sec * 1e3, 3)
     result["sgd_batch_scenes"] = b
     result["sgd_final_loss"] = float(loss)
-    flops = _flops(step_lowered, step)
+    flops, result["sgd_flops_source"] = _flops(step_lowered, step)
     if flops is not None:
       result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
       achieved = flops / sec / 1e12

@@ -109,8 +109,10 @@ class HParams:
   """Traced settings: vmap these to sweep. r_max follows gamma: 0.9 (1 - gamma).
 
   Beyond the paper (defaults keep it exact): ``sigma_end_ratio`` narrows the reward over training (see
-  ``env_params``); ``critic_warmup`` updates train the critic alone before the actor's targets count, so the
-  actor's credit alpha r_hat rnd comes from a critic that already predicts something.
+  ``env_params``); for the first ``critic_warmup`` updates only the critic learns, so the actor's credit
+  alpha r_hat rnd comes from a critic that already predicts something. The exploration noise schedule starts
+  after the warm-up (the actor gets the whole 2 -> 0.01 schedule), but the learning-rate anneal and Adam's step
+  count run from update 0.
   """
 
   lr: jax.Array | float = 1e-2
@@ -129,8 +131,9 @@ class HParams:
   def env_params(self, progress=0.0) -> CatchParams:
     """The world's parameters at ``progress`` = iteration / num_iterations of training (0 = start, the paper's).
 
-    The reward width shrinks geometrically from ``sigma`` to ``sigma * sigma_end_ratio`` over training
-    (1.0 = constant, the paper's): a flat-topped sigma = 2 m reward barely tells a 0.5 m miss from a catch.
+    The reward width shrinks geometrically from ``sigma`` at progress 0 towards ``sigma * sigma_end_ratio`` at
+    progress 1 (the last update sees the ratio to the power (N - 1) / N); 1.0 = constant, the paper's. A
+    flat-topped sigma = 2 m reward barely tells a 0.5 m miss from a catch.
     """
     sigma = self.sigma * jnp.power(self.sigma_end_ratio, progress)
     return CatchParams(sigma=sigma, r_max=0.9 * (1.0 - self.gamma), force_magnitude=self.force_magnitude)
@@ -311,7 +314,9 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
     rng, k_reset, k_noise = jax.random.split(ts.rng, 3)
     progress = ts.iteration.astype(jnp.float32) / config.num_iterations
     env_params = hparams.env_params(progress)
-    noise = noise_scale(config, ts.iteration.astype(jnp.float32) * config.sim_steps_per_iteration)
+    # The noise schedule counts the actor's updates: it waits for the end of a critic-only warm-up.
+    actor_iteration = jnp.maximum(ts.iteration.astype(jnp.float32) - hparams.critic_warmup, 0.0)
+    noise = noise_scale(config, actor_iteration * config.sim_steps_per_iteration)
     state0 = reset(jax.random.split(k_reset, config.num_envs), env_params)
     traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params, hparams.noise_corr)
     actor_weight = (ts.iteration.astype(jnp.float32) >= hparams.critic_warmup).astype(jnp.float32)
@@ -333,6 +338,7 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
         "abs_error_m": jnp.mean(err),
         "noise": noise,
         "sigma": jnp.asarray(env_params.sigma, jnp.float32),
+        "actor_weight": actor_weight,
         **aux,
     }
     return TrainState(params=params, opt_state=opt_state, iteration=ts.iteration + 1, rng=rng), metrics
