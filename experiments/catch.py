@@ -70,9 +70,8 @@ class CatchSettings:
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
                          wheel_radius=self.wheel_radius, resistance=self.resistance)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate,
-                       num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation, optimiser=self.optimiser,
-                       lr_anneal=self.lr_anneal,
-                       noise_decay_steps=self.noise_decay_steps)
+                       num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation,
+                       optimiser=self.optimiser, lr_anneal=self.lr_anneal, noise_decay_steps=self.noise_decay_steps)
 
   def hparams(self):
     from mjx_grasp.agents.actor_critic import HParams
@@ -539,7 +538,7 @@ def _plot_random_force(examples, path: str) -> None:
 SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr", "sigma_end_ratio", "critic_warmup")
 
 
-def _parse_grid(pairs: list[str]) -> dict[str, list[float]]:
+def _parse_grid(pairs: list[str], num_iterations: int | None = None) -> dict[str, list[float]]:
   grid: dict[str, list[float]] = {}
   for pair in pairs or []:
     key, _, values = pair.partition("=")
@@ -548,7 +547,7 @@ def _parse_grid(pairs: list[str]) -> dict[str, list[float]]:
                        f"settings; change static ones with --set).")
     grid[key] = [float(v) for v in values.split(",")]
     for v in grid[key]:
-      check_traced_setting(key, v)
+      check_traced_setting(key, v, num_iterations)
   return grid
 
 
@@ -564,13 +563,10 @@ def cmd_sweep(args) -> int:
   from mjx_grasp.agents.actor_critic import catch_stats, make_train, rollout
 
   settings = make_settings(args.config, parse_overrides(args.set))
-  grid = _parse_grid(args.grid)
+  grid = _parse_grid(args.grid, settings.num_iterations)
   combos = [dict(zip(grid, vals)) for vals in itertools.product(*grid.values())] or [{}]
   rows = [(c, seed) for c in combos for seed in range(args.seeds)]
   base = dataclasses.asdict(settings)
-  for c in combos:
-    if "critic_warmup" in c:
-      check_traced_setting("critic_warmup", c["critic_warmup"], settings.num_iterations)
   # One row per run; settings not in the grid come from --set / the config, broadcast over the rows.
   hp = dataclasses.replace(settings.hparams(),
                            **{k: jnp.asarray([c[k] for c, _ in rows], jnp.float32) for k in grid}

@@ -312,21 +312,21 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
 
   def update(ts: TrainState, hparams: HParams):
     rng, k_reset, k_noise = jax.random.split(ts.rng, 3)
-    progress = ts.iteration.astype(jnp.float32) / config.num_iterations
-    env_params = hparams.env_params(progress)
+    iteration = ts.iteration.astype(jnp.float32)
+    env_params = hparams.env_params(iteration / config.num_iterations)
     # The noise schedule counts the actor's updates: it waits for the end of a critic-only warm-up.
-    actor_iteration = jnp.maximum(ts.iteration.astype(jnp.float32) - hparams.critic_warmup, 0.0)
+    actor_iteration = jnp.maximum(iteration - hparams.critic_warmup, 0.0)
     noise = noise_scale(config, actor_iteration * config.sim_steps_per_iteration)
     state0 = reset(jax.random.split(k_reset, config.num_envs), env_params)
     traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params, hparams.noise_corr)
-    actor_weight = (ts.iteration.astype(jnp.float32) >= hparams.critic_warmup).astype(jnp.float32)
+    actor_weight = (iteration >= hparams.critic_warmup).astype(jnp.float32)
     grad_fn = jax.grad(lambda p: actor_critic_loss(network, p, traj, hparams.gamma, hparams.alpha,
                                                    config.truncation, actor_weight), has_aux=True)
     grads, aux = grad_fn(ts.params)
     optimiser = make_optimiser(config, hparams.lr)
     updates, opt_state = optimiser.update(grads, ts.opt_state, ts.params)
     if config.lr_anneal:
-      frac = 1.0 - ts.iteration.astype(jnp.float32) / config.num_iterations
+      frac = 1.0 - iteration / config.num_iterations
       updates = jax.tree_util.tree_map(lambda u: u * frac, updates)
     params = optax.apply_updates(ts.params, updates)
     err, caught = catch_stats(traj.final, catch_radius)
