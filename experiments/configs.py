@@ -105,12 +105,20 @@ def _env_config(resolution: int, reward: str = "dense", **kw: Any) -> Any:
   return cfg
 
 
-def _paper_train(**kw: Any) -> dqn.TrainConfig:
+def _paper_net(**kw: Any) -> Any:
+  """ResNet-50 Q-networks in bfloat16 (+ CAM unless ``cam=False``), two trunks unless ``shared_trunk=True``."""
   from networks.q_maps import QNetConfig
 
+  # 32 scenes (1,024 canvases of 320 x 320) per acting call, and 32 samples per learner microbatch below: all 256
+  # scenes at once would hold tens of GB of ResNet-50 activations (see networks.chunks).
+  return QNetConfig(**{"arch": "resnet50", "cam": True, "shared_trunk": False, "compute_dtype": "bfloat16",
+                       "scenes_per_call": 32, **kw})
+
+
+def _paper_train(**kw: Any) -> dqn.TrainConfig:
   base = dict(
       env=_env_config(224),
-      network=QNetConfig(arch="resnet50", cam=True, shared_trunk=False, compute_dtype="bfloat16"),
+      network=_paper_net(),
       num_scenes=256,
       num_iterations=2500,
       iterations_per_chunk=25,
@@ -122,6 +130,7 @@ def _paper_train(**kw: Any) -> dqn.TrainConfig:
       stop_on_physics_failure=False,
       # About a third of the episodes end per iteration: one round of B/2 fresh scenes usually covers them.
       reset_fraction=0.5,
+      learner_microbatch=32,
   )
   base.update(kw)
   return dqn.TrainConfig(**base)
@@ -190,35 +199,24 @@ def grasping_only() -> RunConfig:
 
 def vpg_target() -> RunConfig:
   """Baseline VPG-Target: target mask, VPG's sparse reward, no attention."""
-  from networks.q_maps import QNetConfig
-
-  train = _paper_train(env=_env_config(224, reward="sparse"),
-                       network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  train = _paper_train(env=_env_config(224, reward="sparse"), network=_paper_net(cam=False))
   return dataclasses.replace(paper(), name="vpg_target", train=train)
 
 
 def git() -> RunConfig:
   """Baseline GIT-style: dense reward, no attention, one shared trunk with two heads."""
-  from networks.q_maps import QNetConfig
-
-  train = _paper_train(network=QNetConfig(arch="resnet50", cam=False, shared_trunk=True, head="git",
-                                          compute_dtype="bfloat16"))
+  train = _paper_train(network=_paper_net(cam=False, shared_trunk=True, head="git"))
   return dataclasses.replace(paper(), name="git", train=train)
 
 
 def ablation_dense_no_attention() -> RunConfig:
-  from networks.q_maps import QNetConfig
-
-  train = _paper_train(network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  train = _paper_train(network=_paper_net(cam=False))
   return dataclasses.replace(paper(), name="ablation_dense_no_attention", train=train)
 
 
 def ablation_neither() -> RunConfig:
   """Neither attention nor the dense reward (sparse VPG-Target reward)."""
-  from networks.q_maps import QNetConfig
-
-  train = _paper_train(env=_env_config(224, reward="sparse"),
-                       network=QNetConfig(arch="resnet50", cam=False, compute_dtype="bfloat16"))
+  train = _paper_train(env=_env_config(224, reward="sparse"), network=_paper_net(cam=False))
   return dataclasses.replace(paper(), name="ablation_neither", train=train)
 
 

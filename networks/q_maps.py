@@ -37,7 +37,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from networks import rotation
+from networks import chunks, rotation
 from networks.resnet import ARCHS, ResNetTrunk, conv, norm_layer
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -72,6 +72,9 @@ class QNetConfig:
     output_stride: None = the arch's native stride (32 for the ResNets, 8 for "tiny"); a smaller power of two
       dilates the last stages instead.
     rotation_padding: "zeros" or "edge": what the rotated canvas shows outside the heightmap.
+    scenes_per_call: acting (`apply`, all R rotations) runs the scenes through the trunks in sequential chunks of
+      this many (`networks.chunks`), so peak memory is one chunk's activations; 0 = all scenes at once. Results
+      do not depend on it (every canvas is normalised by itself, and `apply` never uses batch statistics).
   """
 
   arch: str = "resnet50"
@@ -87,6 +90,7 @@ class QNetConfig:
   bn_momentum: float = 0.9
   output_stride: int | None = None
   rotation_padding: str = "zeros"
+  scenes_per_call: int = 0
 
   def __post_init__(self):
     if self.arch not in ARCHS:
@@ -117,6 +121,9 @@ class QNetConfig:
     if self.rotation_padding not in rotation.PADDING_MODES:
       raise ValueError(f"QNetConfig.rotation_padding={self.rotation_padding!r} is unknown; use one of "
                        f"{rotation.PADDING_MODES}")
+    if not isinstance(self.scenes_per_call, int) or self.scenes_per_call < 0:
+      raise ValueError(f"QNetConfig.scenes_per_call={self.scenes_per_call!r} must be an int >= 0 (0 = all scenes "
+                       "in one call)")
 
   @property
   def width(self) -> int:
@@ -280,12 +287,18 @@ class QNetwork:
 
   def apply(self, variables: dict, colour: jax.Array, depth: jax.Array,
             target_mask: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Acting: both Q maps at all R rotations, (B, R, H, W) float32 each (BatchNorm uses running averages)."""
-    b = colour.shape[0]
-    rotations = jnp.broadcast_to(jnp.arange(self.config.num_rotations, dtype=jnp.int32),
-                                 (b, self.config.num_rotations))
-    (q_push, q_grasp), _ = self.apply_rotations(variables, colour, depth, target_mask, rotations, False)
-    return q_push, q_grasp
+    """Acting: both Q maps at all R rotations, (B, R, H, W) float32 each (BatchNorm uses running averages).
+
+    Scenes go through in chunks of `config.scenes_per_call` (0 = all at once)."""
+    self._check_obs(colour, depth, target_mask)
+    num_rotations = self.config.num_rotations
+
+    def all_rotations(colour, depth, target_mask):
+      rotations = jnp.broadcast_to(jnp.arange(num_rotations, dtype=jnp.int32), (colour.shape[0], num_rotations))
+      (q_push, q_grasp), _ = self.apply_rotations(variables, colour, depth, target_mask, rotations, False)
+      return q_push, q_grasp
+
+    return chunks.map_rows(all_rotations, (colour, depth, target_mask), self.config.scenes_per_call)
 
 
 def make_q_network(cfg: QNetConfig, heightmap_size: int) -> QNetwork:

@@ -196,3 +196,26 @@ def test_frozen_policy_chunk_keeps_parameters_and_explores_as_told(toy):
       np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(metrics["epsilon"], epsilon)
   assert float(np.mean(metrics["push_ratio"])) > 0.0  # epsilon 1: random primitives, some pushes
+
+
+def test_learner_microbatches_and_chunked_acting_give_the_same_run(toy):
+  cfg, env, trainer, hp = toy
+  # 2 new + 2 replayed samples per update in microbatches of 3 (one padded), acting one scene per network call.
+  chunked_cfg = dataclasses.replace(cfg.train, learner_microbatch=3,
+                                    network=dataclasses.replace(TINY_NET, scenes_per_call=1))
+  chunked = dqn.make_train(chunked_cfg, env=env)
+  state = trainer.init(jax.random.PRNGKey(4), hp)
+  whole, m_whole = trainer.run_chunk(state, hp)
+  parts, m_parts = chunked.run_chunk(state, hp)
+  np.testing.assert_allclose(m_parts["loss"], m_whole["loss"], rtol=1e-4)
+  for a, b in zip(jax.tree.leaves(whole.params), jax.tree.leaves(parts.params)):
+    np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
+  assert float(np.max(np.abs(np.asarray(m_whole["loss"])))) > 0
+
+
+def test_learner_microbatch_is_validated():
+  with pytest.raises(ValueError, match="learner_microbatch"):
+    dqn.validate_config(dqn.TrainConfig(learner_microbatch=-1), device_count=1)
+  with pytest.raises(ValueError, match="learner_microbatch.*BatchNorm"):
+    dqn.validate_config(dqn.TrainConfig(learner_microbatch=8, network=QNetConfig(arch="tiny", norm="batch")),
+                        device_count=1)

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from networks import rotation
+from networks import chunks, rotation
 from networks.attention import ChannelAttention, cam_param_count
 from networks.q_maps import QNetConfig, make_q_network
 from networks.resnet import ARCHS, count_params
@@ -51,6 +51,7 @@ def tiny():
     (dict(arch="tiny", output_stride=32), "output_stride"),
     (dict(rotation_padding="reflect"), "rotation_padding"),
     (dict(base_width=0), "base_width"),
+    (dict(scenes_per_call=-1), "scenes_per_call"),
 ])
 def test_config_rejects_bad_fields(kwargs, field):
   with pytest.raises(ValueError, match=field):
@@ -298,6 +299,32 @@ def test_apply_rotations_matches_apply_slices_and_has_gradients(tiny):
   grads = jax.jit(jax.grad(loss))(variables["params"])
   norms = {k: float(global_norm(v)) for k, v in grads.items()}
   assert all(np.isfinite(n) and n > 0 for n in norms.values()), norms
+
+
+def test_chunks_deal_rows_round_robin_and_invert():
+  x = jnp.arange(7 * 2).reshape(7, 2)
+  tree, valid = chunks.split_rows({"x": x, "y": -jnp.arange(7)}, 3)  # 3 chunks of 3 rows, 2 of them padding
+  assert tree["x"].shape == (3, 3, 2) and valid.shape == (3, 3)
+  # Row i lands in chunk i % 3; padding repeats the last row and is marked invalid.
+  np.testing.assert_array_equal(tree["y"][:, 0], [0, -1, -2])
+  np.testing.assert_array_equal(tree["y"][1], [-1, -4, -6])
+  assert int(valid.sum()) == 7 and not bool(valid[1, 2]) and not bool(valid[2, 2])
+  back = chunks.merge_rows(tree, 7)
+  np.testing.assert_array_equal(back["x"], x)
+  np.testing.assert_array_equal(back["y"], -jnp.arange(7))
+  doubled, seen = chunks.map_rows(lambda a, b: (a + b, jnp.full(a.shape[0], a.shape[0])), (x, x), 3)
+  np.testing.assert_array_equal(doubled, 2 * x)
+  np.testing.assert_array_equal(seen, 3)  # fn saw chunks of 3 rows
+
+
+def test_scenes_per_call_gives_the_same_q_maps(tiny):
+  net, variables, apply, _ = tiny
+  chunked = make_q_network(QNetConfig(arch="tiny", scenes_per_call=2), SIZE)
+  colour, depth, mask = _obs(np.random.default_rng(5), 3)  # 3 scenes: two chunks, one padded
+  for whole, parts in zip(apply(variables, colour, depth, mask),
+                          jax.jit(chunked.apply)(variables, colour, depth, mask)):
+    assert parts.shape == whole.shape
+    np.testing.assert_allclose(np.asarray(parts), np.asarray(whole), rtol=1e-5, atol=1e-6)
 
 
 def global_norm(tree) -> jax.Array:

@@ -45,6 +45,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_grasp.agents import replay as replay_lib
+from networks import chunks
 
 TARGET_NETWORK_KINDS = ("none", "polyak", "periodic")
 SCENE_AXIS = "scenes"
@@ -83,6 +84,10 @@ class TrainConfig:
       i-th fresh scene, in ceil(n_done / K) rounds of one compiled K-scene reset (none when no episode ended).
       Smaller K wastes less physics; larger K needs fewer sequential rounds (on a GPU a round of a small batch
       costs nearly as much as one of a large batch). 1.0 = one round of B whenever any episode ended.
+    learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
+      microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
+      statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
+      320 samples x 2 rotations x 2 ResNet-50s at once would not fit one GPU.
   """
 
   env: Any = None
@@ -99,6 +104,7 @@ class TrainConfig:
   symmetric_grasp_label: bool = True
   stop_on_physics_failure: bool = True
   reset_fraction: float = 1.0
+  learner_microbatch: int = 0
 
   @property
   def num_chunks(self) -> int:
@@ -120,6 +126,12 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
         f"num_scenes={config.num_scenes} is not divisible by the {device_count} local devices the scenes are "
         f"sharded over; set num_scenes to a multiple of {device_count}"
     )
+  if not isinstance(config.learner_microbatch, (int, np.integer)) or config.learner_microbatch < 0:
+    raise ValueError(f"learner_microbatch must be an int >= 0 (0 = the whole update batch at once), got "
+                     f"{config.learner_microbatch!r}")
+  if config.learner_microbatch and getattr(config.network, "norm", None) == "batch":
+    raise ValueError("learner_microbatch > 0 with network.norm='batch': BatchNorm's statistics would be those of "
+                     "each microbatch; use norm='group' or learner_microbatch=0")
   if not 0.0 < config.reset_fraction <= 1.0:
     raise ValueError(f"reset_fraction={config.reset_fraction!r} must be in (0, 1] (the share of B reset per round)")
   if config.num_iterations % config.iterations_per_chunk:
@@ -471,18 +483,46 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(state, action, jax.random.split(rng, B), hparams.reward_weights)
     return _constrain_scenes(stepped, mesh)
 
-  def loss_fn(params, net_state, colour, depth, mask, prim, rot, row, col, y, weight, delta):
+  def label_weights(prim, weight):
+    """(N, 2) weights of the executed rotation's label and, for grasps, the opposite one's (VPG)."""
+    second = (prim == 1) & config.symmetric_grasp_label
+    return jnp.stack([jnp.ones_like(weight), second.astype(jnp.float32)], axis=1) * weight[:, None]
+
+  def loss_fn(params, net_state, colour, depth, mask, prim, rot, row, col, y, weight, delta, normaliser):
+    """Huber loss on the executed pixel(s), summed over the batch and divided by ``normaliser`` (the whole update
+    batch's label weight, so microbatches add up to the full batch's mean)."""
     n = prim.shape[0]
     rotations = jnp.stack([rot, (rot + R // 2) % R], axis=1)
     (qp, qg), new_vars = network.apply_rotations(variables(params, net_state), colour, depth, mask, rotations, True)
     q = jnp.where((prim == 1)[:, None, None, None], qg, qp)  # (N, 2, H, W)
     q_exec = q[jnp.arange(n), :, row, col]  # (N, 2)
-    second = (prim == 1) & config.symmetric_grasp_label
-    w = jnp.stack([jnp.ones((n,)), second.astype(jnp.float32)], axis=1) * weight[:, None]
     per = huber(q_exec - y[:, None], delta)
-    loss = jnp.sum(w * per) / jnp.maximum(jnp.sum(w), 1.0)
+    loss = jnp.sum(label_weights(prim, weight) * per) / normaliser
     new_state = {k: v for k, v in dict(new_vars).items() if k != "params"}
     return loss, (q_exec[:, 0], new_state, jnp.all(jnp.isfinite(per), axis=1))
+
+  def loss_and_grads(params, net_state, batch, delta):
+    """Loss and gradients of the update batch, in sequential microbatches of ``config.learner_microbatch``
+    samples (gradients accumulated; the same update up to float summation order) or all at once (0)."""
+    prim, weight = batch[3], batch[-1]
+    normaliser = jnp.maximum(jnp.sum(label_weights(prim, weight)), 1.0)
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+    n = prim.shape[0]
+    mb = config.learner_microbatch
+    if mb <= 0 or n <= mb:
+      return grad_fn(params, net_state, *batch, delta, normaliser)
+    micro, valid = chunks.split_rows(batch, mb)
+    # Padding rows (repeats of the last sample) get no weight.
+    micro = (*micro[:-1], micro[-1] * valid)
+
+    def body(acc, mbatch):
+      (loss, (q_exec, _, finite)), grads = grad_fn(params, net_state, *mbatch, delta, normaliser)
+      return jax.tree.map(jnp.add, acc, (loss, grads)), (q_exec, finite)
+
+    zero = (jnp.zeros((), jnp.float32), jax.tree.map(jnp.zeros_like, params))
+    (loss, grads), (q_exec, finite) = jax.lax.scan(body, zero, micro)
+    q_exec, finite = chunks.merge_rows((q_exec, finite), n)
+    return (loss, (q_exec, net_state, finite)), grads
 
   def init(rng, hparams):
     k_net, k_reset, k_act, rng = jax.random.split(rng, 4)
@@ -599,8 +639,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
             col, sampled.col
         )
         y, weight = cat(y, y_s), cat(weight, valid)
-      (loss, (q_exec, net_state, finite)), grads = jax.value_and_grad(loss_fn, has_aux=True)(
-          rs.params, rs.net_state, colour_b, depth_b, mask_b, prim, rot, row, col, y, weight, hparams.huber_delta
+      (loss, (q_exec, net_state, finite)), grads = loss_and_grads(
+          rs.params, rs.net_state, (colour_b, depth_b, mask_b, prim, rot, row, col, y, weight), hparams.huber_delta
       )
       tx = make_optimizer(hparams)
       updates, opt_state = tx.update(grads, rs.opt_state, rs.params)
