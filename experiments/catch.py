@@ -262,7 +262,22 @@ def evaluate_params(settings: CatchSettings, params, force: str, env=None, netwo
              "force": force, "force_magnitude": settings.force_magnitude, "network": settings.network,
              "catch_radius_m": settings.catch_radius, "starts_m": list(TEST_STARTS),
              "landings_m": list(TEST_LANDINGS)}
+  if force == "random":
+    summary["compensation_slope"] = compensation_slope(torques.ravel(), traj.torque, traj.active)
   return summary, {"err": err, "caught": caught, "torques": torques, "traj": traj}
+
+
+def compensation_slope(external, torque, active) -> float:
+  """Least-squares slope of each trial's mean motor torque (while the ball flies) against its external torque.
+
+  -1 means the motor cancels the disturbance exactly (the paper's Figs. 12-14 feedback compensation), 0 that it
+  ignores it. Args: external (B,) Nm; torque, active (T, B) as in the rollout's Trajectory.
+  """
+  active = np.asarray(active, np.float64)
+  mean_torque = (np.asarray(torque, np.float64) * active).sum(0) / np.maximum(active.sum(0), 1.0)
+  x = np.asarray(external, np.float64)
+  x = x - x.mean()
+  return float(np.dot(x, mean_torque - mean_torque.mean()) / max(np.dot(x, x), 1e-12))
 
 
 # ------------------------------------------------------------------------------------------------ figures
@@ -445,6 +460,10 @@ def cmd_reproduce(args) -> int:
         results[key] = {"catch_rate_mean": float(np.mean(rates)), "catch_rate_std": float(np.std(rates)),
                         "abs_error_mean_m": float(np.mean(errs)), "abs_error_std_m": float(np.std(errs)),
                         "per_seed": per_seed}
+        if test == "random":
+          slopes = [s["compensation_slope"] for s in per_seed]
+          results[key].update(compensation_slope_mean=float(np.mean(slopes)),
+                              compensation_slope_std=float(np.std(slopes)))
         print(f"{key}: catch {np.mean(rates):.2f} +- {np.std(rates):.2f}, |err| {np.mean(errs):.2f} m", flush=True)
       plot_training(metrics, os.path.join(args.out, f"training_{network}_{train_force}.png"),
                     f"{network} trained with force={train_force}")
@@ -477,6 +496,12 @@ def _write_table(results, path, n_seeds) -> None:
                  f"{f['catch_rate_mean']:.2f} +- {f['catch_rate_std']:.2f} | "
                  f"{r['abs_error_mean_m']:.2f} +- {r['abs_error_std_m']:.2f} | "
                  f"{f['abs_error_mean_m']:.2f} +- {f['abs_error_std_m']:.2f} |")
+  r, f = results["rnn/train_random/test_random"], results["ff/train_random/test_random"]
+  lines += ["", "Random-force compensation (trained and tested with U(-0.5, 0.5) Nm): least-squares slope of each "
+            "trial's mean motor torque against its external torque; -1 = exact cancellation, 0 = none.", "",
+            "| network | slope |", "| --- | --- |",
+            f"| RNN | {r['compensation_slope_mean']:.2f} +- {r['compensation_slope_std']:.2f} |",
+            f"| FF | {f['compensation_slope_mean']:.2f} +- {f['compensation_slope_std']:.2f} |"]
   with open(path, "w") as fh:
     fh.write("\n".join(lines) + "\n")
 

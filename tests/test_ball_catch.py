@@ -263,7 +263,22 @@ def test_cli_smoke_train_and_evaluate(tmp_path):
     assert key in payload
   assert payload["force"] == "constant" and set(payload["by_start"]) == {"-4", "-2", "+0", "+2", "+4"}
   assert 0.0 <= payload["catch_rate"] <= 1.0
+  assert catch.main(["evaluate", "--checkpoint", str(out), "--out", str(res), "--force", "random"]) == 0
+  assert -5.0 < json.loads(res.read_text())["compensation_slope"] < 5.0
   assert catch.main(["evaluate", "--checkpoint", str(tmp_path / "missing"), "--out", str(res)]) == 2
+
+
+def test_compensation_slope():
+  from experiments.catch import compensation_slope
+
+  external = np.array([-0.4, -0.1, 0.2, 0.5])
+  active = np.ones((6, 4), bool)
+  active[4:, 0] = False  # after landing: not counted
+  cancel = np.broadcast_to(-external, (6, 4)).copy()
+  cancel[4:, 0] = 9.0
+  assert compensation_slope(external, cancel, active) == pytest.approx(-1.0)
+  assert compensation_slope(external, np.full((6, 4), 0.3), active) == pytest.approx(0.0)
+  assert compensation_slope(external, cancel * 0.5 + 0.2, active) == pytest.approx(-0.5)
 
 
 def test_viscous_resistance_sets_a_terminal_speed():
