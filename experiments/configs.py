@@ -166,9 +166,9 @@ def cpu() -> RunConfig:
       env=_env_config(64, **{"num_objects": 4, "settle_steps": 200,
                              "scene.object_pool": ("cube", "cube", "plank", "cylinder")}),
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
-      num_scenes=4, num_iterations=200, iterations_per_chunk=10,
+      num_scenes=4, num_iterations=160, iterations_per_chunk=10,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
-      phases=((0, 3), (100, 4)),
+      phases=((0, 3), (80, 4)),
       stop_on_physics_failure=False,
       # ~1.5 of the 4 episodes end per iteration (measured), so one fresh scene per round resets fewest scenes.
       # Whether that is faster on CPU is not shown: a shared-machine benchmark gave 1.40 actions/s against 1.52
@@ -176,11 +176,11 @@ def cpu() -> RunConfig:
       reset_fraction=0.25,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
-  # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over 200 actions).
-  hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.992)
+  # actions per scene call for a faster epsilon decay (0.5 -> 0.1 over 160 actions).
+  hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.99)
   # 20 evaluation iterations per policy (80 actions each, ~90 s for both on 2 cores): with 10 the random policy
   # made only 18 grasps and the measured gap shrank to 0.31 vs 0.17 grasp success (0.39 vs 0.08 with 20).
-  return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=50, eval_iterations=20)
+  return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=40, eval_iterations=20)
 
 
 def paper() -> RunConfig:
