@@ -2,10 +2,12 @@
 
   python -m experiments.catch train --config default --out runs/catch [--set key=value ...]
   python -m experiments.catch evaluate --checkpoint runs/catch --out eval.json [--force none|constant|random]
-  python -m experiments.catch reproduce --out runs/catch-reproduce [--seeds 3] [--set key=value ...]
+  python -m experiments.catch reproduce --out runs/catch-reproduce [--config paper] [--seeds 3] [--set key=value ...]
   python -m experiments.catch sweep --grid lr=1e-3,3e-3 alpha=3,10 --seeds 2 [--set key=value ...] --out s.json
 
-Configs: default (RNN, no force), ff, rnn_const_force, rnn_random_force, ff_random_force, smoke (tests).
+Configs: default (RNN, no force), ff, rnn_const_force, rnn_random_force, ff_random_force, ff_const_force, paper /
+ff_paper (the paper's learning rule exactly; the others depart from it in four settings, see CatchSettings), smoke
+(tests).
 Test grid: robot start offsets -4, -2, 0, 2, 4 m (from the centre of the landing range, 12 m from the launcher)
 x landing points 8, 10, 12, 14, 16 m; a catch is the robot within ``catch_radius`` (0.5 m) of the landing point
 when the ball lands.
@@ -31,37 +33,52 @@ FORCE_TESTS = ("none", "constant", "random")
 
 @dataclasses.dataclass(frozen=True)
 class CatchSettings:
-  """Every setting a run can have (``--set key=value`` overrides any of them)."""
+  """Every setting a run can have (``--set key=value`` overrides any of them).
+
+  The defaults are the best measured, which depart from the paper's rule in five settings (the ``paper`` config
+  restores it): ``actor_lambda=1`` (the actor's credit for a noise kick is the trial's discounted later TD errors,
+  not only the next one: a kick changes the robot's velocity more than its next position, so its payoff comes over
+  the following steps), ``separate=True`` (critic and actor get their own hidden layer), ``alpha=30``, an
+  exploration floor ``noise_end=0.1`` (the paper's 0.01) and a 3x longer schedule (4,920 updates, the noise
+  decaying over 3e6 steps instead of 1e6). Measured on the 2-core CPU, greedy test grid, seeds 0 / 1 / 2: catch
+  1.00 / 0.88 / 0.96 (mean |error| 0.25 / 0.28 / 0.23 m); the first four changes on the paper's 1,640-update
+  schedule gave 0.64 / 0.68 / 0.44, and the paper's rule 0.32 / 0.20 / 0.20.
+  """
 
   network: str = "rnn"
   hidden: int = 20
-  separate: bool = False
+  separate: bool = True
   num_envs: int = 64
-  num_iterations: int = 1640
+  num_iterations: int = 4920
   truncation: int = 0
   optimiser: str = "adam"
   lr_anneal: bool = True
   control_period: int = 20
   target: str = "landing"
   force_mode: str = "none"
-  noise_decay_steps: float = 1e6
+  noise_decay_steps: float = 3e6
+  noise_end: float = 0.1  # where the exploration schedule ends (the paper's 0.01); see TrainConfig
   wheel_radius: float = 0.4
   resistance: str = "coulomb"
   lr: float = 0.003
-  alpha: float = 10.0
+  alpha: float = 30.0
   gamma: float = 0.9
   sigma: float = 2.0
   force_magnitude: float = 0.5
   noise_corr: float = 0.0
   sigma_end_ratio: float = 1.0
   critic_warmup: float = 0.0
+  actor_lambda: float = 1.0
+  critic_lambda: float = 0.0
   catch_radius: float = 0.5
   seed: int = 0
-  log_every: int = 410
+  log_every: int = 1230
 
   def __post_init__(self):
     check_traced_setting("sigma_end_ratio", self.sigma_end_ratio)
     check_traced_setting("critic_warmup", self.critic_warmup, self.num_iterations)
+    check_traced_setting("actor_lambda", self.actor_lambda)
+    check_traced_setting("critic_lambda", self.critic_lambda)
 
   def train_config(self):
     from mjx_grasp.agents.actor_critic import TrainConfig
@@ -71,14 +88,16 @@ class CatchSettings:
                          wheel_radius=self.wheel_radius, resistance=self.resistance)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate,
                        num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation,
-                       optimiser=self.optimiser, lr_anneal=self.lr_anneal, noise_decay_steps=self.noise_decay_steps)
+                       optimiser=self.optimiser, lr_anneal=self.lr_anneal, noise_decay_steps=self.noise_decay_steps,
+                       noise_end=self.noise_end)
 
   def hparams(self):
     from mjx_grasp.agents.actor_critic import HParams
 
     return HParams(lr=self.lr, alpha=self.alpha, gamma=self.gamma, sigma=self.sigma,
                    force_magnitude=self.force_magnitude, noise_corr=self.noise_corr,
-                   sigma_end_ratio=self.sigma_end_ratio, critic_warmup=self.critic_warmup)
+                   sigma_end_ratio=self.sigma_end_ratio, critic_warmup=self.critic_warmup,
+                   actor_lambda=self.actor_lambda, critic_lambda=self.critic_lambda)
 
 
 def check_traced_setting(key: str, value: float, num_iterations: int | None = None) -> None:
@@ -87,12 +106,17 @@ def check_traced_setting(key: str, value: float, num_iterations: int | None = No
   if key == "sigma_end_ratio" and not value > 0:
     raise ValueError(f"sigma_end_ratio={value} must be > 0 (the reward width ends at sigma * sigma_end_ratio; "
                      "1 keeps it constant, the paper's).")
+  if key in ("actor_lambda", "critic_lambda") and not 0 <= value <= 1:
+    raise ValueError(f"{key}={value} must be in [0, 1] (0 = the paper's one-step TD error).")
   if key == "critic_warmup" and value < 0:
     raise ValueError(f"critic_warmup={value} must be >= 0 updates (0 = no warm-up, the paper's).")
   if key == "critic_warmup" and num_iterations is not None and value >= num_iterations:
     raise ValueError(f"critic_warmup={value} >= num_iterations={num_iterations}: the actor would never learn; "
                      "use fewer warm-up updates.")
 
+
+PAPER_RULE: dict[str, Any] = {"actor_lambda": 0.0, "separate": False, "alpha": 10.0, "noise_end": 0.01,
+                              "num_iterations": 1640, "noise_decay_steps": 1e6, "log_every": 410}
 
 CONFIGS: dict[str, dict[str, Any]] = {
     "default": {},
@@ -101,6 +125,11 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "rnn_random_force": {"force_mode": "random"},
     "ff_random_force": {"network": "ff", "force_mode": "random"},
     "ff_const_force": {"network": "ff", "force_mode": "constant"},
+    # The paper's learning rule and schedule exactly (one-step TD credit, one shared hidden layer, noise 2 -> 0.01
+    # over 1e6 steps = 1,640 trials), with the choices it leaves open (Adam lr 3e-3 annealed, alpha 10) as tuned
+    # for it.
+    "paper": PAPER_RULE,
+    "ff_paper": {**PAPER_RULE, "network": "ff"},
     # Tiny and quick, for tests: a few updates of a few trials.
     "smoke": {"num_envs": 4, "num_iterations": 6, "log_every": 3, "hidden": 6},
 }
@@ -442,7 +471,7 @@ def cmd_reproduce(args) -> int:
   examples: dict[str, Any] = {}
   for network in ("rnn", "ff"):
     for train_force in ("none", "constant", "random"):
-      settings = make_settings("default", {**overrides, "network": network, "force_mode": train_force})
+      settings = make_settings(args.config, {**overrides, "network": network, "force_mode": train_force})
       print(f"== {network} trained with force={train_force}, seeds {seeds}", flush=True)
       params, metrics, train = train_settings(settings, seeds=seeds)
       tests = ("none", "constant") if train_force != "random" else ("none", "random")
@@ -560,7 +589,8 @@ def _plot_random_force(examples, path: str) -> None:
   plt.close(fig)
 
 
-SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr", "sigma_end_ratio", "critic_warmup")
+SWEEPABLE = ("lr", "alpha", "gamma", "sigma", "force_magnitude", "noise_corr", "sigma_end_ratio", "critic_warmup",
+             "actor_lambda", "critic_lambda")
 
 
 def _parse_grid(pairs: list[str], num_iterations: int | None = None) -> dict[str, list[float]]:
@@ -652,6 +682,8 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--out", required=True)
   p.add_argument("--force", default="none", choices=FORCE_TESTS)
   p = sub.add_parser("reproduce", help="RNN vs FF, with and without force, several seeds; table + figures")
+  p.add_argument("--config", default="default",
+                 help="base settings (network and force are set per run): default, or paper for its exact rule")
   p.add_argument("--out", required=True)
   p.add_argument("--seeds", type=int, default=3)
   p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")

@@ -13,9 +13,9 @@
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   catch-explore      ball-catch sweeps (CATCH_GRID x 2 seeds, one vmapped call each) for each static variant of
 #                      CATCH_VARIANTS (';'-separated lists of --set overrides), CATCH_EXPLORE_S s each. The
-#                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~100 s of the H100 for the
-#                      1,640-update schedule plus compile and evaluation (a 3x longer variant, e.g.
-#                      "num_envs=256 num_iterations=4920 noise_decay_steps=3e6", needs CATCH_EXPLORE_S=400).
+#                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~300 s of the H100 for the
+#                      default 4,920-update schedule plus compile and evaluation (the paper's 1,640-update one,
+#                      e.g. "num_envs=256 num_iterations=1640 noise_decay_steps=1e6", needs ~120 s).
 #   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
@@ -94,13 +94,13 @@ for s in "$@"; do
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
     catch-explore)
-      IFS=';' read -ra variants <<< "${CATCH_VARIANTS:-num_envs=256;num_envs=256 separate=true;num_envs=256 resistance=viscous}"
+      IFS=';' read -ra variants <<< "${CATCH_VARIANTS:-num_envs=256;num_envs=256 network=ff}"
       i=0
       for v in "${variants[@]}"; do
         i=$((i + 1))
         echo "variant $i: $v" > "$WORK/catch_explore_$i.setting"
-        stage catch_explore_$i ${CATCH_EXPLORE_S:-180} $PY -m experiments.catch sweep --seeds 2 \
-          --grid ${CATCH_GRID:-lr=1e-3,3e-3 sigma_end_ratio=1,0.25 critic_warmup=0,400} --set $v \
+        stage catch_explore_$i ${CATCH_EXPLORE_S:-400} $PY -m experiments.catch sweep --seeds 2 \
+          --grid ${CATCH_GRID:-lr=1e-3,3e-3 alpha=10,30 actor_lambda=0.9,1} --set $v \
           --out "$WORK/catch_explore_$i.json"
       done ;;
     catch)

@@ -336,6 +336,42 @@ def test_critic_warmup_and_reward_width_schedule():
   with pytest.raises(ValueError, match="sigma_end_ratio=0.0 must be > 0"):
     CatchSettings(sigma_end_ratio=0.0)
   with pytest.raises(ValueError, match="actor would never learn"):
-    CatchSettings(critic_warmup=1640.0)
+    CatchSettings(critic_warmup=4920.0)
   with pytest.raises(ValueError, match="critic_warmup=-1.0 must be >= 0"):
     _parse_grid(["critic_warmup=-1"])
+
+
+def test_lambda_credit_spreads_td_errors_to_the_landing():
+  """Beyond the paper: ``actor_lambda`` / ``critic_lambda`` replace r_hat_t by sum_k (gamma lambda)^k r_hat_t+k,
+  stopping at the landing step; lambda = 0 is the paper's one-step rule exactly."""
+  rng = np.random.default_rng(0)
+  T, gamma = 6, 0.9
+  values = jnp.asarray(rng.uniform(0, 1, (T + 1, 2)), jnp.float32)
+  actors = jnp.asarray(rng.uniform(0, 1, (T + 1, 2)), jnp.float32)
+  reward = jnp.asarray(rng.uniform(0, 0.09, (T, 2)), jnp.float32)
+  rnd = jnp.asarray(rng.uniform(-0.5, 0.5, (T, 2)), jnp.float32)
+  lands = jnp.zeros((T, 2), bool).at[3, 0].set(True).at[5, 1].set(True)
+  v0, a0, td = ac.td_targets(values, actors, reward, rnd, lands, gamma, 2.0)
+  v1, a1, td1 = ac.td_targets(values, actors, reward, rnd, lands, gamma, 2.0, actor_lambda=0.0, critic_lambda=0.0)
+  np.testing.assert_array_equal(np.asarray(v0), np.asarray(v1))
+  np.testing.assert_array_equal(np.asarray(a0), np.asarray(a1))
+  lam = 0.7
+  vl, al, tdl = ac.td_targets(values, actors, reward, rnd, lands, gamma, 2.0, actor_lambda=1.0, critic_lambda=lam)
+  np.testing.assert_array_equal(np.asarray(tdl), np.asarray(td))  # the logged TD error stays one-step
+  td = np.asarray(td)
+  for b, land in ((0, 3), (1, 5)):
+    for t in range(land + 1):
+      mc = sum(gamma ** (k - t) * td[k, b] for k in range(t, land + 1))
+      # lambda = 1 telescopes to the discounted return to the landing (absorbing value included) minus V.
+      ret = sum(gamma ** (k - t) * float(reward[k, b]) for k in range(t, land + 1))
+      ret += gamma ** (land - t + 1) * float(reward[land, b]) / (1 - gamma)
+      assert float(al[t, b]) == pytest.approx(float(actors[t, b]) + 2.0 * mc * float(rnd[t, b]), abs=1e-5)
+      assert mc == pytest.approx(ret - float(values[t, b]), abs=1e-5)
+      gae = sum((gamma * lam) ** (k - t) * td[k, b] for k in range(t, land + 1))
+      assert float(vl[t, b]) == pytest.approx(float(values[t, b]) + gae, abs=1e-5)
+  from experiments.catch import CatchSettings, _parse_grid
+  with pytest.raises(ValueError, match="actor_lambda=1.5 must be in"):
+    CatchSettings(actor_lambda=1.5)
+  with pytest.raises(ValueError, match="critic_lambda=-0.1 must be in"):
+    _parse_grid(["critic_lambda=-0.1"])
+

@@ -59,6 +59,8 @@ class TrainConfig:
     truncation: BPTT truncation in control steps (0 = through the whole trial).
     optimiser: "sgd" (the paper's plain gradient descent) or "adam".
     noise_start / noise_end / noise_decay_steps: the exploration schedule (steps = simulation steps of one robot).
+      A higher ``noise_end`` (0.1 in experiments.catch's ``lambda`` config; the paper's 0.01) also slows the decay
+      and keeps the actor's credit alpha r_hat rnd, proportional to the noise, from vanishing late in training.
     max_grad_norm: global gradient-norm clip (0 = off).
     lr_anneal: scale every update by 1 - iteration / num_iterations (linear decay to 0, as PureJaxRL's
       anneal_lr). Without it, once the noise is small the actor's signal alpha r_hat rnd vanishes while the
@@ -112,7 +114,8 @@ class HParams:
   ``env_params``); for the first ``critic_warmup`` updates only the critic learns, so the actor's credit
   alpha r_hat rnd comes from a critic that already predicts something. The exploration noise schedule starts
   after the warm-up (the actor gets the whole 2 -> 0.01 schedule), but the learning-rate anneal and Adam's step
-  count run from update 0.
+  count run from update 0. ``actor_lambda`` / ``critic_lambda`` (0 = the paper's one-step TD error) spread the
+  credit over the trial's later TD errors (see ``td_targets``).
   """
 
   lr: jax.Array | float = 1e-2
@@ -123,6 +126,8 @@ class HParams:
   noise_corr: jax.Array | float = 0.0
   sigma_end_ratio: jax.Array | float = 1.0
   critic_warmup: jax.Array | float = 0.0
+  actor_lambda: jax.Array | float = 0.0
+  critic_lambda: jax.Array | float = 0.0
 
   def broadcast(self, n: int) -> "HParams":
     """Every setting as an (n,) float32 array (scalars repeated), ready for ``jax.vmap`` over n runs."""
@@ -198,30 +203,50 @@ def unroll(network: ElmanActorCritic, params, signals, truncation: int = 0):
   return values, actors
 
 
-def td_targets(values, actors, reward, rnd, lands, gamma, alpha):
+def td_targets(values, actors, reward, rnd, lands, gamma, alpha, actor_lambda=0.0, critic_lambda=0.0):
   """Critic and actor targets of the paper's rule (no gradient through them) and the TD error.
 
   Args:
     values, actors: (T + 1, B) V(x_t), a(x_t) for t = 0..T.
     reward: (T, B) r_{t+1}; rnd: (T, B) noise used at t; lands: (T, B) landing step flags.
+    actor_lambda, critic_lambda: beyond the paper (0 = its one-step rule, exactly). The TD error in the actor's
+      credit alpha r_hat_t rnd_t and in the critic's target is replaced by the lambda-weighted sum of the trial's
+      later TD errors, sum_k (gamma lambda)^k r_hat_t+k (GAE; lambda = 1 is the Monte-Carlo return minus V).
+      A noise kick changes the robot's velocity far more than its next position, so its payoff shows up over the
+      following steps; the one-step r_hat_t only sees it if the critic already encodes velocity in the context.
+      The sum stops at the landing step.
   Returns:
-    (v_target (T, B), a_target (T, B), td_error (T, B)).
+    (v_target (T, B), a_target (T, B), td_error (T, B)); td_error is the one-step r_hat_t.
   """
   v_tm1, v_t = values[:-1], values[1:]
   # The landed state is absorbing with its reward held: V(x_T) = r_T / (1 - gamma).
   v_next = jnp.where(lands, reward / (1.0 - gamma), v_t)
   td_error = reward + gamma * v_next - v_tm1
-  v_target = jax.lax.stop_gradient(v_tm1 + td_error)
-  a_target = jax.lax.stop_gradient(actors[:-1] + alpha * td_error * rnd)
+  cont = 1.0 - lands.astype(td_error.dtype)  # the sum over later steps stops at the landing step
+
+  def lambda_sum(lam):
+    def body(acc, inp):
+      td, c = inp
+      acc = td + gamma * lam * c * acc
+      return acc, acc
+    _, out = jax.lax.scan(body, jnp.zeros_like(td_error[0]), (td_error, cont), reverse=True)
+    return out
+
+  critic_adv = lambda_sum(critic_lambda)
+  actor_adv = lambda_sum(actor_lambda)
+  v_target = jax.lax.stop_gradient(v_tm1 + critic_adv)
+  a_target = jax.lax.stop_gradient(actors[:-1] + alpha * actor_adv * rnd)
   return v_target, a_target, jax.lax.stop_gradient(td_error)
 
 
-def actor_critic_loss(network, params, traj: Trajectory, gamma, alpha, truncation: int = 0, actor_weight=1.0):
+def actor_critic_loss(network, params, traj: Trajectory, gamma, alpha, truncation: int = 0, actor_weight=1.0,
+                      actor_lambda=0.0, critic_lambda=0.0):
   """Squared error to the stop-gradient targets, summed over the trial, averaged over trials (BPTT).
 
   ``actor_weight`` scales the actor's term (0 during a critic-only warm-up)."""
   values, actors = unroll(network, params, traj.signals, truncation)
-  v_target, a_target, td_error = td_targets(values, actors, traj.reward, traj.rnd, traj.lands, gamma, alpha)
+  v_target, a_target, td_error = td_targets(values, actors, traj.reward, traj.rnd, traj.lands, gamma, alpha,
+                                            actor_lambda, critic_lambda)
   mask = traj.active.astype(jnp.float32)
   critic = 0.5 * jnp.sum(mask * (v_target - values[:-1]) ** 2, axis=0)
   actor = 0.5 * jnp.sum(mask * (a_target - actors[:-1]) ** 2, axis=0)
@@ -321,7 +346,8 @@ def make_train(config: TrainConfig, catch_radius: float = 0.5):
     traj = rollout(env, network, ts.params, state0, k_noise, noise, env_params, hparams.noise_corr)
     actor_weight = (iteration >= hparams.critic_warmup).astype(jnp.float32)
     grad_fn = jax.grad(lambda p: actor_critic_loss(network, p, traj, hparams.gamma, hparams.alpha,
-                                                   config.truncation, actor_weight), has_aux=True)
+                                                   config.truncation, actor_weight, hparams.actor_lambda,
+                                                   hparams.critic_lambda), has_aux=True)
     grads, aux = grad_fn(ts.params)
     optimiser = make_optimiser(config, hparams.lr)
     updates, opt_state = optimiser.update(grads, ts.opt_state, ts.params)
