@@ -16,7 +16,10 @@
 #                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~300 s of the H100 for the
 #                      default 4,920-update schedule plus compile and evaluation (the paper's 1,640-update one,
 #                      e.g. "num_envs=256 num_iterations=1640 noise_decay_steps=1e6", needs ~120 s).
-#   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides
+#   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides.
+#                      The catch trainer is latency-bound on the GPU (~60 ms per update whatever the batch), so the
+#                      six default 4,920-update trainings take ~30 min: run it with CATCH_SET="num_iterations=1640
+#                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
 # checkpoints) is packed into $OUT/results.tgz after each stage. MuJoCo wheels are carried in .whl/ (the machine
