@@ -6,7 +6,7 @@
   python -m experiments.catch sweep --grid lr=1e-3,3e-3 alpha=3,10 --seeds 2 [--set key=value ...] --out s.json
 
 Configs: default (RNN, no force), ff, rnn_const_force, rnn_random_force, ff_random_force, ff_const_force, paper /
-ff_paper (the paper's learning rule exactly; the others depart from it in four settings, see CatchSettings), smoke
+ff_paper (the paper's learning rule exactly; the others depart from it in five settings, see CatchSettings), smoke
 (tests).
 Test grid: robot start offsets -4, -2, 0, 2, 4 m (from the centre of the landing range, 12 m from the launcher)
 x landing points 8, 10, 12, 14, 16 m; a catch is the robot within ``catch_radius`` (0.5 m) of the landing point

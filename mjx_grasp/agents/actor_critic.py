@@ -8,6 +8,10 @@ Per control step t (rlax naming: ``_tm1`` is the previous step):
 * loss            sum_t 0.5 (V_target - V)^2 + 0.5 (a_target - a)^2, targets under stop-gradient,
                   gradients by BPTT through the whole trial (or truncated every ``truncation`` steps).
 
+Beyond the paper (``HParams.actor_lambda`` / ``critic_lambda``, 0 = the rule above exactly): r_hat_t in the actor's
+and the critic's target can be replaced by the lambda-return advantage sum_k (gamma lambda)^k r_hat_t+k up to the
+landing (see ``td_targets``); experiments.catch's default uses it for the actor (lambda = 1).
+
 Exploration: rnd_t = noise(step) * e_t, e_t ~ Uniform(-0.5, 0.5) independent per control step (the paper's; the
 optional AR(1) correlation ``HParams.noise_corr`` keeps the variance; measured here it made robots run away), with
 noise(step) = noise_start * exp(ln(noise_end / noise_start) / noise_decay_steps * step) (2 -> 0.01 over 1e6 steps, the paper's schedule),
@@ -59,7 +63,7 @@ class TrainConfig:
     truncation: BPTT truncation in control steps (0 = through the whole trial).
     optimiser: "sgd" (the paper's plain gradient descent) or "adam".
     noise_start / noise_end / noise_decay_steps: the exploration schedule (steps = simulation steps of one robot).
-      A higher ``noise_end`` (0.1 in experiments.catch's ``lambda`` config; the paper's 0.01) also slows the decay
+      A higher ``noise_end`` (0.1 in experiments.catch's default settings; the paper's 0.01) also slows the decay
       and keeps the actor's credit alpha r_hat rnd, proportional to the noise, from vanishing late in training.
     max_grad_norm: global gradient-norm clip (0 = off).
     lr_anneal: scale every update by 1 - iteration / num_iterations (linear decay to 0, as PureJaxRL's
