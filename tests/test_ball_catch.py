@@ -375,3 +375,15 @@ def test_lambda_credit_spreads_td_errors_to_the_landing():
   with pytest.raises(ValueError, match="critic_lambda=-0.1 must be in"):
     _parse_grid(["critic_lambda=-0.1"])
 
+
+
+def test_catch_benchmark_times_the_named_config(tmp_path):
+  from experiments import bench
+
+  out = tmp_path / "bench.json"
+  assert bench.main(["--suite", "catch", "--config", "smoke", "--envs", "3", "--iterations", "2", "--repeats", "1",
+                     "--json", str(out)]) == 0
+  result = json.loads(out.read_text())
+  assert result["config"] == "smoke" and result["envs"] == 3 and result["control_period"] == 20
+  assert result["config_schedule_updates"] == 6  # the smoke config's own length, not the timed --iterations
+  assert result["control_steps_per_s"] > 0 and np.isfinite(result["final_reward_mean"])
