@@ -54,6 +54,7 @@ class CatchSettings:
   optimiser: str = "adam"
   lr_anneal: bool = True
   control_period: int = 20
+  physics_unroll: int = 1  # MJX steps per loop iteration (see CatchEnvConfig); only speed depends on it
   target: str = "landing"
   force_mode: str = "none"
   noise_decay_steps: float = 3e6
@@ -85,7 +86,8 @@ class CatchSettings:
     from mjx_grasp.ball_catch.env import CatchEnvConfig
 
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
-                         wheel_radius=self.wheel_radius, resistance=self.resistance)
+                         wheel_radius=self.wheel_radius, resistance=self.resistance,
+                         physics_unroll=self.physics_unroll)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate,
                        num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation,
                        optimiser=self.optimiser, lr_anneal=self.lr_anneal, noise_decay_steps=self.noise_decay_steps,

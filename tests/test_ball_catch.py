@@ -58,6 +58,18 @@ def test_config_errors_name_the_fix():
     CatchEnvConfig(max_control_steps=10)
   with pytest.raises(ValueError, match="out of reach"):
     CatchEnvConfig(landing_range=(8.0, 100.0))
+  with pytest.raises(ValueError, match="physics_unroll"):
+    CatchEnvConfig(control_period=4, physics_unroll=5)
+
+
+def test_unrolled_physics_is_the_same_simulation():
+  """``physics_unroll`` changes how the loop is compiled, not what it computes."""
+  def control_step(unroll):
+    env = CatchEnv(CatchEnvConfig(control_period=4, physics_unroll=unroll))
+    s = env.step(env.reset_to(1.0, 12.0, 0.3), 0.7)
+    return env.robot_x(s), s.data.qvel, *env.ball_xz(s)
+  for a, b in zip(jax.jit(lambda: control_step(1))(), jax.jit(lambda: control_step(4))()):
+    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
 
 
 def test_torque_limits_hold(fine_env):

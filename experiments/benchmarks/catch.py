@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="simulation steps per control step (default: the config's)")
   parser.add_argument("--network", choices=("rnn", "ff"), default=None, help="default: the config's")
   parser.add_argument("--sweep", type=int, default=0, help="vmap this many settings into one call (0 = single)")
+  parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="override any experiments.catch setting (e.g. physics_unroll=20)")
   parser.add_argument("--repeats", type=int, default=2, help="timed calls; the best is reported")
 
 
@@ -36,11 +38,11 @@ def run(args) -> dict:
   import numpy as np
 
   from mjx_grasp.agents.actor_critic import make_train
-  from experiments.catch import make_settings
+  from experiments.catch import make_settings, parse_overrides
 
   if args.envs < 1 or args.iterations < 1 or args.sweep < 0:
     raise ValueError("--envs and --iterations must be >= 1 and --sweep >= 0.")
-  overrides = {"num_envs": args.envs, "num_iterations": args.iterations}
+  overrides = {**parse_overrides(args.set), "num_envs": args.envs, "num_iterations": args.iterations}
   if args.control_period:
     overrides["control_period"] = args.control_period
   if args.network:
@@ -80,6 +82,7 @@ def run(args) -> dict:
       "iterations": args.iterations,
       "network": settings.network,
       "control_period": settings.control_period,
+      "physics_unroll": settings.physics_unroll,
       "compile_plus_first_call_s": compile_s,
       "timed_call_s": best,
       "control_steps_per_s": control_steps / best,

@@ -70,6 +70,9 @@ class CatchEnvConfig:
       [-force_magnitude, force_magnitude], drawn per trial).
     target: reward target, "landing" (the landing point) or "ball" (the ball's current x).
     max_control_steps: length of a trial in control steps; None = just long enough for the longest flight.
+    physics_unroll: how many of a control period's MJX steps one loop iteration runs (``lax.scan``'s unroll).
+      The same arithmetic either way; on a GPU each loop iteration costs a launch and a sync, so unrolling
+      the period (e.g. = control_period) trades compile time for fewer of them.
   """
 
   timestep: float = 0.01
@@ -88,6 +91,7 @@ class CatchEnvConfig:
   force_mode: str = "none"
   target: str = "landing"
   max_control_steps: int | None = None
+  physics_unroll: int = 1
 
   def __post_init__(self):
     if self.force_mode not in FORCE_MODES:
@@ -98,6 +102,9 @@ class CatchEnvConfig:
       raise ValueError(f"target={self.target!r} is unknown; use one of {TARGET_MODES}.")
     if self.control_period < 1:
       raise ValueError(f"control_period={self.control_period} must be >= 1 simulation step.")
+    if not 1 <= self.physics_unroll <= self.control_period:
+      raise ValueError(f"physics_unroll={self.physics_unroll} must be in [1, control_period="
+                       f"{self.control_period}] (MJX steps per loop iteration).")
     if self.timestep <= 0 or self.wheel_radius <= 0 or self.robot_mass <= 0:
       raise ValueError("timestep, wheel_radius and robot_mass must be positive.")
     lo, hi = self.landing_range
@@ -291,7 +298,7 @@ class CatchEnv:
     torque = jnp.clip(jnp.asarray(torque, jnp.float32), -cfg.max_torque, cfg.max_torque)
     carry = (state.data, torque, state.external_torque, state.landed, state.robot_x_at_landing)
     (data, _, _, landed, x_land), _ = jax.lax.scan(
-        self._physics_step, carry, None, length=cfg.control_period)
+        self._physics_step, carry, None, length=cfg.control_period, unroll=cfg.physics_unroll)
     state = state.replace(data=data, landed=landed, robot_x_at_landing=x_land, applied_torque=torque,
                           step_count=state.step_count + 1)
     return state.replace(reward=self.reward(state, params), done=landed)
