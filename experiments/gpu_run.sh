@@ -7,6 +7,9 @@
 #   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16)
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
+#   bench-catch-latency bench-catch again with the physics loop unrolled (physics_unroll=CATCH_UNROLL) and, separately,
+#                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS): the
+#                      trainer is launch-bound on the GPU, so these are the levers on its rate
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
@@ -75,6 +78,12 @@ for s in "$@"; do
     bench-catch)
       stage bench-catch ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
         --iterations 20 --control-period 20 --json "$WORK/bench_catch.json" ;;
+    bench-catch-latency)
+      stage bench-catch-unroll ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
+        --iterations 20 --set physics_unroll=${CATCH_UNROLL:-4} --json "$WORK/bench_catch_unroll.json"
+      XLA_FLAGS="${XLA_FLAGS:-} ${CATCH_XLA_FLAGS:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}" \
+        stage bench-catch-graphs ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
+        --iterations 20 --json "$WORK/bench_catch_graphs.json" ;;
     bench-catch-sweep)
       stage bench-catch-sweep ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_SWEEP_ENVS:-256} \
         --iterations 20 --control-period 20 --sweep 64 --json "$WORK/bench_catch_sweep.json" ;;
