@@ -8,8 +8,8 @@
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
 #   bench-catch-latency bench-catch again with the physics loop unrolled (physics_unroll=CATCH_UNROLL) and, separately,
-#                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS): the
-#                      trainer is launch-bound on the GPU, so these are the levers on its rate
+#                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS). Measured
+#                      on an H100 at 65,536 / 131,072 trials: unrolling +4 %, CUDA graphs +0 % (README)
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
