@@ -388,7 +388,6 @@ def test_lambda_credit_spreads_td_errors_to_the_landing():
     _parse_grid(["critic_lambda=-0.1"])
 
 
-
 def test_catch_benchmark_times_the_named_config(tmp_path):
   from experiments import bench
 

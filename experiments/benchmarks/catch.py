@@ -4,9 +4,9 @@
 [--network rnn]``
 
 Times, for a named ``experiments.catch`` config (its settings, with ``--envs`` / ``--iterations`` /
-``--control-period`` / ``--network`` overriding theirs), the jitted training scan (rollout of ``--envs`` trials through MJX + BPTT update) after a warm-up call that
-compiles it. ``--sweep K`` vmaps K settings (seeds x learning rates) into the same compiled call and reports the
-aggregate rate. Imports only jax / mujoco / flax / optax (no checkpointing), to stay lean on the GPU machine.
+``--control-period`` / ``--network`` / ``--set`` overriding theirs), the jitted training scan (rollout of ``--envs``
+trials through MJX + BPTT update) after a warm-up call that compiles it. ``--sweep K`` vmaps K settings (seeds x
+learning rates) into the same compiled call and reports the aggregate rate. Imports only jax / mujoco / flax / optax (no checkpointing), to stay lean on the GPU machine.
 """
 
 from __future__ import annotations
@@ -43,9 +43,9 @@ def run(args) -> dict:
   if args.envs < 1 or args.iterations < 1 or args.sweep < 0:
     raise ValueError("--envs and --iterations must be >= 1 and --sweep >= 0.")
   overrides = {**parse_overrides(args.set), "num_envs": args.envs, "num_iterations": args.iterations}
-  if args.control_period:
+  if args.control_period is not None:
     overrides["control_period"] = args.control_period
-  if args.network:
+  if args.network is not None:
     overrides["network"] = args.network
   settings = make_settings(args.config, overrides)
   schedule_updates = make_settings(args.config).num_iterations  # the config's own training length

@@ -71,8 +71,9 @@ class CatchEnvConfig:
     target: reward target, "landing" (the landing point) or "ball" (the ball's current x).
     max_control_steps: length of a trial in control steps; None = just long enough for the longest flight.
     physics_unroll: how many of a control period's MJX steps one loop iteration runs (``lax.scan``'s unroll).
-      The same arithmetic either way; on a GPU each loop iteration costs a launch and a sync, so unrolling
-      the period (e.g. = control_period) trades compile time for fewer of them.
+      The same arithmetic either way. On an H100 unrolling the whole period gave +4 % at 65k-131k trials (the
+      loop's launches and syncs are fewer); on the CPU it only multiplies compile time and memory (2: 3x,
+      20: > 23 GB), so 1 is the default.
   """
 
   timestep: float = 0.01
