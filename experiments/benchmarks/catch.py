@@ -6,7 +6,8 @@
 Times, for a named ``experiments.catch`` config (its settings, with ``--envs`` / ``--iterations`` /
 ``--control-period`` / ``--network`` / ``--set`` overriding theirs), the jitted training scan (rollout of ``--envs``
 trials through MJX + BPTT update) after a warm-up call that compiles it. ``--sweep K`` vmaps K settings (seeds x
-learning rates) into the same compiled call and reports the aggregate rate. Imports only jax / mujoco / flax / optax (no checkpointing), to stay lean on the GPU machine.
+learning rates) into the same compiled call and reports the aggregate rate. Imports only jax / mujoco / flax /
+optax (no checkpointing), to stay lean on the GPU machine.
 """
 
 from __future__ import annotations
