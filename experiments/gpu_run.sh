@@ -20,7 +20,7 @@
 #                      default 4,920-update schedule plus compile and evaluation (the paper's 1,640-update one,
 #                      e.g. "num_envs=256 num_iterations=1640 noise_decay_steps=1e6", needs ~120 s).
 #   catch              ball-catch reproduction (RNN vs FF x force conditions), CATCH_SEEDS seeds, CATCH_SET overrides.
-#                      The catch trainer is latency-bound on the GPU (~60 ms per update whatever the batch), so the
+#                      The catch trainer is latency-bound on the GPU up to ~16k trials (~60 ms per update), so the
 #                      six default 4,920-update trainings take ~30 min: run it with CATCH_SET="num_iterations=1640
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
@@ -70,23 +70,25 @@ stage() {  # stage NAME SECONDS CMD...
   pack
 }
 
+bench_catch() {  # bench_catch NAME ENVS [ARGS...]: the catch benchmark (default config) as stage NAME
+  local name=$1 envs=$2; shift 2
+  stage "$name" ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs "$envs" --iterations 20 "$@" \
+    --json "$WORK/${name//-/_}.json"
+}
+
 for s in "$@"; do
   case $s in
     bench-net)
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
         --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$WORK/bench_networks.json" ;;
     bench-catch)
-      stage bench-catch ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
-        --iterations 20 --control-period 20 --json "$WORK/bench_catch.json" ;;
+      bench_catch bench-catch ${CATCH_ENVS:-4096} ;;
     bench-catch-latency)
-      stage bench-catch-unroll ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
-        --iterations 20 --set physics_unroll=${CATCH_UNROLL:-4} --json "$WORK/bench_catch_unroll.json"
+      bench_catch bench-catch-unroll ${CATCH_ENVS:-4096} --set physics_unroll=${CATCH_UNROLL:-4}
       XLA_FLAGS="${XLA_FLAGS:-} ${CATCH_XLA_FLAGS:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}" \
-        stage bench-catch-graphs ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_ENVS:-4096} \
-        --iterations 20 --json "$WORK/bench_catch_graphs.json" ;;
+        bench_catch bench-catch-graphs ${CATCH_ENVS:-4096} ;;
     bench-catch-sweep)
-      stage bench-catch-sweep ${CATCH_S:-80} $PY -m experiments.bench --suite catch --envs ${CATCH_SWEEP_ENVS:-256} \
-        --iterations 20 --control-period 20 --sweep 64 --json "$WORK/bench_catch_sweep.json" ;;
+      bench_catch bench-catch-sweep ${CATCH_SWEEP_ENVS:-256} --sweep 64 ;;
     bench-env)
       for b in ${ENV_BATCHES:-1024}; do
         stage bench-env-$b ${ENV_S:-200} $PY -m experiments.bench --suite env --batch $b --objects ${ENV_OBJECTS:-7} \
