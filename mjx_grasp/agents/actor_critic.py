@@ -228,16 +228,17 @@ def td_targets(values, actors, reward, rnd, lands, gamma, alpha, actor_lambda=0.
   td_error = reward + gamma * v_next - v_tm1
   cont = 1.0 - lands.astype(td_error.dtype)  # the sum over later steps stops at the landing step
 
-  def lambda_sum(lam):
-    def body(acc, inp):
-      td, c = inp
-      acc = td + gamma * lam * c * acc
-      return acc, acc
-    _, out = jax.lax.scan(body, jnp.zeros_like(td_error[0]), (td_error, cont), reverse=True)
-    return out
+  # Both lambda sums in one reverse scan (one loop on the update's path, not two).
+  lams = jnp.stack([jnp.asarray(critic_lambda, td_error.dtype), jnp.asarray(actor_lambda, td_error.dtype)])
+  lams = lams.reshape((2,) + (1,) * (td_error.ndim - 1))
 
-  critic_adv = lambda_sum(critic_lambda)
-  actor_adv = lambda_sum(actor_lambda)
+  def body(acc, inp):
+    td, c = inp
+    acc = td + gamma * lams * c * acc
+    return acc, (acc[0], acc[1])
+
+  acc0 = jnp.zeros((2,) + td_error.shape[1:], td_error.dtype)
+  _, (critic_adv, actor_adv) = jax.lax.scan(body, acc0, (td_error, cont), reverse=True)
   v_target = jax.lax.stop_gradient(v_tm1 + critic_adv)
   a_target = jax.lax.stop_gradient(actors[:-1] + alpha * actor_adv * rnd)
   return v_target, a_target, jax.lax.stop_gradient(td_error)
