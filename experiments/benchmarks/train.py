@@ -43,6 +43,7 @@ def run(args) -> dict:
   import jax
 
   from experiments import configs as configs_lib
+  from experiments.common import device_info, write_json_atomic
   from mjx_grasp.agents import dqn
   from mjx_grasp.agents import replay as replay_lib
 
@@ -53,10 +54,12 @@ def run(args) -> dict:
   cfg = configs_lib.get_config(args.config, overrides)
   trainer = dqn.make_train(cfg.train)
   hparams = configs_lib.make_hparams(cfg, trainer.env)
+  print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes; compiling init ...", flush=True)
   t0 = time.perf_counter()
   state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
   jax.block_until_ready(state)
   init_s = time.perf_counter() - t0
+  print(f"[bench train] init (incl. compile) {init_s:.1f} s", flush=True)
   b, n = cfg.train.num_scenes, args.iters
   result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
             "replay_bytes": replay_lib.nbytes(state.replay),
@@ -65,10 +68,13 @@ def run(args) -> dict:
   if not args.skip_env_only:
     parts.append(("env_only", trainer.env_chunk))
   for name, fn in parts:
+    print(f"[bench train] {name}: compiling and timing {args.repeats} chunk(s) of {n} iterations ...", flush=True)
     state, compile_s, best = _time_chunk(fn, state, hparams, args.repeats)
     result[name] = {"actions_per_s": n * b / best, "s_per_iteration": best / n, "compile_s": compile_s}
     print(f"{name}: {n * b / best:,.1f} actions/s ({best / n:.3f} s per iteration of {b} scenes; "
           f"compile + first call {compile_s:.1f} s)", flush=True)
+    if args.json:  # a part at a time, so that a run stopped at its time limit keeps what it measured
+      write_json_atomic(args.json, {"suite": "train", "device": device_info(), "partial": True, **result})
   e2e = result["end_to_end"]["s_per_iteration"]
   for name in ("network", "env"):
     if f"{name}_only" in result:
