@@ -5,7 +5,8 @@
 #
 # Stages (each under its own time limit, so one that runs out of time still leaves the others' results):
 #   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16)
-#   bench-catch        ball-catch training, CATCH_ENVS trials per update
+#   bench-catch        ball-catch training, CATCH_ENVS trials per update (more benchmark arguments in CATCH_BENCH_ARGS,
+#                      e.g. "--set physics_unroll=20")
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
 #   bench-catch-latency bench-catch again with the physics loop unrolled (physics_unroll=CATCH_UNROLL) and, separately,
 #                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS). Measured
@@ -82,7 +83,7 @@ for s in "$@"; do
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
         --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$WORK/bench_networks.json" ;;
     bench-catch)
-      bench_catch bench-catch ${CATCH_ENVS:-4096} ;;
+      bench_catch bench-catch ${CATCH_ENVS:-4096} ${CATCH_BENCH_ARGS:-} ;;
     bench-catch-latency)
       bench_catch bench-catch-unroll ${CATCH_ENVS:-4096} --set physics_unroll=${CATCH_UNROLL:-4}
       XLA_FLAGS="${XLA_FLAGS:-} ${CATCH_XLA_FLAGS:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}" \
