@@ -55,6 +55,7 @@ class CatchSettings:
   lr_anneal: bool = True
   control_period: int = 20
   physics_unroll: int = 1  # MJX steps per loop iteration (see CatchEnvConfig); only speed depends on it
+  lean_physics: bool = False  # carry only qpos/qvel/time through the physics loop (CatchEnvConfig); speed only
   target: str = "landing"
   force_mode: str = "none"
   noise_decay_steps: float = 3e6
@@ -87,7 +88,7 @@ class CatchSettings:
 
     env = CatchEnvConfig(control_period=self.control_period, target=self.target, force_mode=self.force_mode,
                          wheel_radius=self.wheel_radius, resistance=self.resistance,
-                         physics_unroll=self.physics_unroll)
+                         physics_unroll=self.physics_unroll, lean_physics=self.lean_physics)
     return TrainConfig(env=env, network=self.network, hidden=self.hidden, separate=self.separate,
                        num_envs=self.num_envs, num_iterations=self.num_iterations, truncation=self.truncation,
                        optimiser=self.optimiser, lr_anneal=self.lr_anneal, noise_decay_steps=self.noise_decay_steps,

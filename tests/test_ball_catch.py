@@ -62,14 +62,19 @@ def test_config_errors_name_the_fix():
     CatchEnvConfig(control_period=4, physics_unroll=5)
 
 
-def test_unrolled_physics_is_the_same_simulation():
-  """``physics_unroll`` changes how the loop is compiled, not what it computes."""
-  def control_step(unroll):
-    env = CatchEnv(CatchEnvConfig(control_period=4, physics_unroll=unroll))
-    s = env.step(env.reset_to(1.0, 12.0, 0.3), 0.7)
-    return env.robot_x(s), s.data.qvel, *env.ball_xz(s)
-  for a, b in zip(jax.jit(lambda: control_step(1))(), jax.jit(lambda: control_step(4))()):
-    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+def test_unrolled_and_lean_physics_are_the_same_simulation():
+  """``physics_unroll`` and ``lean_physics`` change how the loop is compiled, not what it computes."""
+  def control_steps(**kw):
+    env = CatchEnv(CatchEnvConfig(control_period=4, **kw))
+    s = env.reset_to(1.0, 12.0, 0.3)
+    for torque in (0.7, -1.0, 0.2):  # three periods: the lean loop's state must carry over between them
+      s = env.step(s, torque)
+    return (env.robot_x(s), s.data.qvel, s.data.time, s.data.qfrc_actuator, s.data.xpos, *env.ball_xz(s),
+            s.reward, s.landed)
+  reference = jax.jit(lambda: control_steps())()
+  for kw in (dict(physics_unroll=4), dict(lean_physics=True), dict(lean_physics=True, physics_unroll=4)):
+    for a, b in zip(reference, jax.jit(lambda: control_steps(**kw))()):
+      np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7, err_msg=str(kw))
 
 
 def test_torque_limits_hold(fine_env):

@@ -84,6 +84,7 @@ def run(args) -> dict:
       "network": settings.network,
       "control_period": settings.control_period,
       "physics_unroll": settings.physics_unroll,
+      "lean_physics": settings.lean_physics,
       "compile_plus_first_call_s": compile_s,
       "timed_call_s": best,
       "control_steps_per_s": control_steps / best,

@@ -74,6 +74,11 @@ class CatchEnvConfig:
       The same arithmetic either way. On an H100 unrolling the whole period gave +4 % at 65k-131k trials (the
       loop's launches and syncs are fewer); on the CPU it only multiplies compile time and memory (2: 3x,
       20: > 23 GB), so 1 is the default.
+    lean_physics: carry only qpos, qvel and time through the control period's first ``control_period - 1`` MJX
+      steps (each rebuilds its ``mjx.Data`` from the period's first) and the whole ``mjx.Data`` through the last
+      one only. The same numbers (this model has no contacts or constraints, so nothing else carries over from
+      step to step; tested), less memory traffic per step, but a second copy of ``mjx.step`` in the program:
+      a GPU setting for large batches, off by default because it triples the CPU compile time.
   """
 
   timestep: float = 0.01
@@ -93,6 +98,7 @@ class CatchEnvConfig:
   target: str = "landing"
   max_control_steps: int | None = None
   physics_unroll: int = 1
+  lean_physics: bool = False
 
   def __post_init__(self):
     if self.force_mode not in FORCE_MODES:
@@ -293,13 +299,33 @@ class CatchEnv:
     x_land = jnp.where(lands_now, x_cross, x_land)
     return (data, torque, external, landed | lands_now, x_land), None
 
+  def _lean_physics_steps(self, carry, num_steps):
+    """``num_steps`` of ``_physics_step`` carrying only (qpos, qvel, time) of the ``mjx.Data`` (see lean_physics)."""
+    template, *rest = carry
+
+    def lean_step(lean, _):
+      qpos, qvel, time, *scalars = lean
+      (data, *scalars), _ = self._physics_step(
+          (template.replace(qpos=qpos, qvel=qvel, time=time), *scalars), None)
+      return (data.qpos, data.qvel, data.time, *scalars), None
+
+    (qpos, qvel, time, *rest), _ = jax.lax.scan(
+        lean_step, (template.qpos, template.qvel, template.time, *rest), None, length=num_steps,
+        unroll=min(self.cfg.physics_unroll, num_steps))
+    return (template.replace(qpos=qpos, qvel=qvel, time=time), *rest)
+
   def step(self, state: CatchState, torque, params: CatchParams = CatchParams()) -> CatchState:
     """Applies the wheel ``torque`` (Nm, clipped to the limit) for one control period."""
     cfg = self.cfg
     torque = jnp.clip(jnp.asarray(torque, jnp.float32), -cfg.max_torque, cfg.max_torque)
     carry = (state.data, torque, state.external_torque, state.landed, state.robot_x_at_landing)
-    (data, _, _, landed, x_land), _ = jax.lax.scan(
-        self._physics_step, carry, None, length=cfg.control_period, unroll=cfg.physics_unroll)
+    if cfg.lean_physics and cfg.control_period > 1:
+      carry = self._lean_physics_steps(carry, cfg.control_period - 1)
+      carry, _ = self._physics_step(carry, None)
+      data, _, _, landed, x_land = carry
+    else:
+      (data, _, _, landed, x_land), _ = jax.lax.scan(
+          self._physics_step, carry, None, length=cfg.control_period, unroll=cfg.physics_unroll)
     state = state.replace(data=data, landed=landed, robot_x_at_landing=x_land, applied_torque=torque,
                           step_count=state.step_count + 1)
     return state.replace(reward=self.reward(state, params), done=landed)
