@@ -15,6 +15,9 @@
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
+#   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz (when under 16 MiB, the device's
+#                      limit per file); unpacked into .jax_cache/ and carried, a later lease on the same kind of GPU
+#                      starts with those programs compiled (the paper-size trainer compiles for > 4 min)
 #   catch-explore      ball-catch sweeps (CATCH_GRID x 2 seeds, one vmapped call each) for each static variant of
 #                      CATCH_VARIANTS (';'-separated lists of --set overrides), CATCH_EXPLORE_S s each. The
 #                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~300 s of the H100 for the
@@ -43,6 +46,10 @@ fi
 # reuses it instead of compiling again.
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false MUJOCO_GL=disable \
   JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache} JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
+if [ -d .jax_cache ]; then  # carried from an earlier lease (see save-cache)
+  mkdir -p "$JAX_COMPILATION_CACHE_DIR" && cp -r .jax_cache/. "$JAX_COMPILATION_CACHE_DIR"/
+  echo "compilation cache: $(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l) entries carried in"
+fi
 PY=python3
 POOL=${POOL:-}   # comma list of shapes for the trainer's object pool ('' = the config's, the whole block set)
 # bench-train and train-paper share these overrides and the chunk length, so that train-paper finds bench-train's
@@ -108,6 +115,11 @@ for s in "$@"; do
     eval-paper)
       stage eval-paper ${EVAL_S:-150} $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
+    save-cache)
+      tar czf /tmp/jax_cache.tgz -C "$JAX_COMPILATION_CACHE_DIR" . 2>/dev/null
+      size=$(stat -c %s /tmp/jax_cache.tgz 2>/dev/null || echo 0)
+      echo "compilation cache: $(ls "$JAX_COMPILATION_CACHE_DIR" 2>/dev/null | wc -l) entries, $size bytes packed"
+      if [ "$size" -gt 0 ] && [ "$size" -lt 16000000 ]; then cp /tmp/jax_cache.tgz "$OUT/"; fi ;;
     catch-explore)
       IFS=';' read -ra variants <<< "${CATCH_VARIANTS:-num_envs=256;num_envs=256 network=ff}"
       i=0
