@@ -12,7 +12,9 @@
 #                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS). Measured
 #                      on an H100 at 65,536 / 131,072 trials: unrolling +4 %, CUDA graphs +0 % (README)
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
-#   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides
+#   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
+#                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
+#                      program of its own: on an H200 the paper-size init + chunk alone take > 5 min to compile)
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz (when under 16 MiB, the device's
@@ -104,7 +106,7 @@ for s in "$@"; do
       done ;;
     bench-train)
       stage bench-train ${TRAIN_S:-300} $PY -m experiments.bench --suite train --config paper \
-        --iters $PAPER_CHUNK --repeats 1 ${TRAIN_SKIP_ENV:+--skip-env-only} "${train_set[@]}" \
+        --iters $PAPER_CHUNK --repeats 1 ${TRAIN_SKIP_ENV:+--skip-env-only} ${TRAIN_SKIP_NET:+--skip-network-only} "${train_set[@]}" \
         --json "$WORK/bench_train.json" ;;
     train-paper)
       # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.

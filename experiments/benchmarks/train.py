@@ -21,6 +21,9 @@ def add_arguments(parser) -> None:
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
   parser.add_argument("--skip-env-only", action="store_true",
                       help="skip the world-only measurement (it compiles the physics once more)")
+  parser.add_argument("--skip-network-only", action="store_true",
+                      help="skip the network-only measurement (it compiles the networks and the update once more: "
+                           "minutes at the paper's sizes)")
 
 
 def _time_chunk(fn, state, hparams, repeats):
@@ -64,7 +67,9 @@ def run(args) -> dict:
   result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
             "replay_bytes": replay_lib.nbytes(state.replay),
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network)}
-  parts = [("end_to_end", trainer.run_chunk), ("network_only", trainer.learner_chunk)]
+  parts = [("end_to_end", trainer.run_chunk)]
+  if not args.skip_network_only:
+    parts.append(("network_only", trainer.learner_chunk))
   if not args.skip_env_only:
     parts.append(("env_only", trainer.env_chunk))
   for name, fn in parts:
