@@ -19,7 +19,7 @@
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz (when under 16 MiB, the device's
 #                      limit per file); unpacked into .jax_cache/ and carried, a later lease on the same kind of GPU
-#                      starts with those programs compiled (the paper-size trainer compiles for > 4 min)
+#                      starts with those programs compiled (the paper-size trainer compiles for > 5 min on an H200)
 #   catch-explore      ball-catch sweeps (CATCH_GRID x 2 seeds, one vmapped call each) for each static variant of
 #                      CATCH_VARIANTS (';'-separated lists of --set overrides), CATCH_EXPLORE_S s each. The
 #                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~300 s of the H100 for the

@@ -78,7 +78,8 @@ class CatchEnvConfig:
       steps (each rebuilds its ``mjx.Data`` from the period's first) and the whole ``mjx.Data`` through the last
       one only. The same numbers (this model has no contacts or constraints, so nothing else carries over from
       step to step; tested), less memory traffic per step, but a second copy of ``mjx.step`` in the program:
-      a GPU setting for large batches, off by default because it triples the CPU compile time.
+      a GPU setting for large batches, off by default because it multiplies the CPU compile time by 2.6 (16 s -> 41 s
+      on 2 cores, default catch config).
   """
 
   timestep: float = 0.01
