@@ -213,22 +213,6 @@ def test_learner_microbatches_and_chunked_acting_give_the_same_run(toy):
   assert float(np.max(np.abs(np.asarray(m_whole["loss"])))) > 0
 
 
-def test_shared_acting_and_bootstrap_forward_equals_separate_passes(toy):
-  # Without a target network the acting maps of s_t+1 and the replayed samples' bootstrap share one forward pass.
-  # A target network copied every iteration holds the same parameters but takes the separate-pass path.
-  cfg, env, trainer, hp = toy
-  separate = dqn.make_train(dataclasses.replace(cfg.train, target_network="periodic", target_update_period=1),
-                            env=env)
-  state = trainer.init(jax.random.PRNGKey(5), hp)
-  shared, m_shared = trainer.run_chunk(state, hp)
-  apart, m_apart = separate.run_chunk(state, hp)
-  assert float(np.max(np.abs(np.asarray(m_shared["label"])))) > 0
-  for key in ("loss", "label", "td_abs", "predicted_q"):
-    np.testing.assert_allclose(m_apart[key], m_shared[key], rtol=1e-4, atol=1e-6, err_msg=key)
-  for a, b in zip(jax.tree.leaves(shared.params), jax.tree.leaves(apart.params)):
-    np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
-
-
 def test_learner_microbatch_is_validated():
   with pytest.raises(ValueError, match="learner_microbatch"):
     dqn.validate_config(dqn.TrainConfig(learner_microbatch=-1), device_count=1)

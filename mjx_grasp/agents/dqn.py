@@ -5,9 +5,9 @@ Everything of an iteration runs inside one ``lax.scan`` for a batch of B scenes:
   act on heightmaps s_t (epsilon-greedy over primitive, rotation, pixel)
   -> env.step by physics (vmapped) -> reward r_t, s_t+1, done
   -> auto-reset: ``where(done, reset_state, stepped_state)`` per scene
-  -> store (s_t, a_t, r_t, s_t+1, done) in the device-resident replay
   -> Q maps of both nets, all rotations, on the next acting heightmaps
      (these give the next action AND max_a Q(s_t+1, a) for the new targets)
+  -> store (s_t, a_t, r_t, s_t+1, done) in the device-resident replay
   -> one SGD step of the Huber loss on the executed pixel of the B new
      transitions plus ``replay_batch`` sampled ones (targets recomputed with the
      current/target network on their s_t+1).
@@ -598,31 +598,9 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         metrics.update(loss=jnp.float32(0.0), td_abs=jnp.float32(0.0), label=jnp.float32(0.0))
         return rs, metrics
 
-      colour_tm1, depth_tm1, mask_tm1 = obs_arrays(state.obs)
-      colour_t, depth_t, mask_t = obs_arrays(obs_t)
-      new = replay_lib.Transition(
-          obs_tm1=replay_lib.compress_obs(colour_tm1, depth_tm1, mask_tm1),
-          primitive=action.primitive, rotation=action.rotation, row=action.row, col=action.col,
-          reward=reward, done=done.astype(jnp.float32),
-          obs_t=replay_lib.compress_obs(colour_t, depth_t, mask_t),
-      )
-      replay, new_idx = replay_lib.add(rs.replay, new, rcfg)
-      cat = lambda a, b: jnp.concatenate([a, b.astype(a.dtype)], axis=0)  # noqa: E731
-      if M > 0:
-        idx_s, sampled, valid = replay_lib.sample(replay, k_sample, M, rcfg)
-        sc_t, sd_t, sm_t = replay_lib.decompress_obs(sampled.obs_t)
-
-      # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions. Without a target
-      # network the sampled transitions' s_t+1 go through the same forward pass (same parameters): one copy of
-      # the networks' forward in the compiled program instead of two (compile time), the same arithmetic.
+      # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions.
       colour_n, depth_n, mask_n = obs_arrays(next_state.obs)
-      if M > 0 and config.target_network == "none":
-        qp, qg = q_maps(rs.params, rs.net_state, cat(colour_n, sc_t), cat(depth_n, sd_t), cat(mask_n, sm_t))
-        (qp, sqp), (qg, sqg) = (qp[:B], qp[B:]), (qg[:B], qg[B:])
-      else:
-        qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
-        if M > 0:
-          sqp, sqg = q_maps(rs.target_params, rs.net_state, sc_t, sd_t, sm_t)
+      qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
       next_action, next_value, max_q = choose(qp, qg, k_act, eps)
       if config.target_network != "none":
         tqp, tqg = q_maps(rs.target_params, rs.net_state, colour_n, depth_n, mask_n)
@@ -632,16 +610,30 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       not_done = 1.0 - done.astype(jnp.float32)
       y_new = reward + hparams.gamma * not_done * jax.lax.stop_gradient(max_q)
 
+      colour_tm1, depth_tm1, mask_tm1 = obs_arrays(state.obs)
+      colour_t, depth_t, mask_t = obs_arrays(obs_t)
+      new = replay_lib.Transition(
+          obs_tm1=replay_lib.compress_obs(colour_tm1, depth_tm1, mask_tm1),
+          primitive=action.primitive, rotation=action.rotation, row=action.row, col=action.col,
+          reward=reward, done=done.astype(jnp.float32),
+          obs_t=replay_lib.compress_obs(colour_t, depth_t, mask_t),
+      )
+      replay, new_idx = replay_lib.add(rs.replay, new, rcfg)
       # Learn on the new transitions in float32 as the agent saw them, plus replayed ones.
       prim, rot, row, col = action.primitive, action.rotation, action.row, action.col
       y, weight = y_new, physics_ok.astype(jnp.float32)  # a blown-up (undone) primitive teaches nothing
       colour_b, depth_b, mask_b = colour_tm1, depth_tm1, mask_tm1
       if M > 0:
+        idx_s, sampled, valid = replay_lib.sample(replay, k_sample, M, rcfg)
+        sc_t, sd_t, sm_t = replay_lib.decompress_obs(sampled.obs_t)
+        bp = rs.target_params if config.target_network != "none" else rs.params
+        sqp, sqg = q_maps(bp, rs.net_state, sc_t, sd_t, sm_t)
         smax = jnp.max(sqg.reshape(M, -1), -1)
         if not config.grasping_only:
           smax = jnp.maximum(smax, jnp.max(sqp.reshape(M, -1), -1))
         y_s = sampled.reward + hparams.gamma * (1.0 - sampled.done) * jax.lax.stop_gradient(smax)
         sc, sd, sm = replay_lib.decompress_obs(sampled.obs_tm1)
+        cat = lambda a, b: jnp.concatenate([a, b.astype(a.dtype)], axis=0)  # noqa: E731
         colour_b, depth_b, mask_b = cat(colour_b, sc), cat(depth_b, sd), cat(mask_b, sm)
         prim, rot, row, col = cat(prim, sampled.primitive), cat(rot, sampled.rotation), cat(row, sampled.row), cat(
             col, sampled.col
