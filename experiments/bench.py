@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m experiments.bench --suite {env,networks,train,catch}``.
+"""Benchmarks: ``python -m experiments.bench --suite {env,networks,train,catch,compile}``.
 
 Each suite lives in ``experiments/benchmarks/<suite>.py`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> dict``. Every result carries the
@@ -14,7 +14,7 @@ import sys
 
 from experiments.common import device_info, write_json_atomic
 
-SUITES = ("env", "networks", "train", "catch")
+SUITES = ("env", "networks", "train", "catch", "compile")
 
 
 def main(argv: list[str] | None = None) -> int:

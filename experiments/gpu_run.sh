@@ -15,6 +15,9 @@
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
 #                      program of its own: on an H200 the paper-size init + chunk alone take > 5 min to compile)
+#   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
+#                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
+#                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz.NN, 15 MiB pieces (the device
@@ -23,7 +26,7 @@
 #                      and carried, a later lease on the same kind of GPU starts with those programs compiled (the
 #                      paper-size trainer compiles for > 5 min on an H200)
 #
-# The trainer stages (bench-train, train-paper, eval-paper) compile with TRAIN_XLA_FLAGS added to XLA_FLAGS, by
+# The trainer stages (bench-train, bench-compile, train-paper, eval-paper) compile with TRAIN_XLA_FLAGS added to XLA_FLAGS, by
 # default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200 was still timing convolution kernels 4
 # minutes into the paper-size compile. They share the flags, so train-paper and eval-paper find bench-train's programs
 # in the compilation cache (the flags are part of its key).
@@ -120,6 +123,10 @@ for s in "$@"; do
       stage bench-train ${TRAIN_S:-300} "${trainer[@]}" $PY -m experiments.bench --suite train --config paper \
         --iters $PAPER_CHUNK --repeats 1 ${TRAIN_SKIP_ENV:+--skip-env-only} ${TRAIN_SKIP_NET:+--skip-network-only} "${train_set[@]}" \
         --json "$WORK/bench_train.json" ;;
+    bench-compile)
+      stage bench-compile ${COMPILE_S:-500} "${trainer[@]}" $PY -m experiments.bench --suite compile --config paper \
+        --iters $PAPER_CHUNK ${COMPILE_PARTS:+--parts $COMPILE_PARTS} "${train_set[@]}" \
+        --json "$WORK/bench_compile.json" ;;
     train-paper)
       # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.
       stage train-paper ${PAPER_S:-420} "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \

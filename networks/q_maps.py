@@ -224,7 +224,12 @@ class QNetwork:
     # (one image of 2 x 2 cells) instead of running a full 16-rotation forward pass.
     side = 2 * self.config.stride
     dummy = jnp.zeros((1, side, side, 5), jnp.float32)
-    variables = self.model.init(rng, dummy, False)
+    # The parameters are drawn with XLA's RandomBitGenerator ("rbg"), seeded from `rng`. With the default threefry,
+    # each of the paper net's 458 tensors gets its own unrolled hash in the compiled program: on the 2-core CPU the
+    # init compiled in 47 s against 23 s with rbg (a compile-time cost on every new run, where the GPU has shown
+    # the paper-size trainer's init compiling for over 5 minutes). Same `rng`, same parameters on one machine.
+    init_key = jax.random.wrap_key_data(jax.random.bits(rng, (4,), jnp.uint32), impl="rbg")
+    variables = self.model.init(init_key, dummy, False)
     return dict(variables)
 
   def _check_obs(self, colour: jax.Array, depth: jax.Array, target_mask: jax.Array) -> None:

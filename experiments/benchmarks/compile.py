@@ -1,0 +1,103 @@
+"""Where the trainer's compile time goes: ``python -m experiments.bench --suite compile [--config paper]``.
+
+The paper-size trainer compiles for minutes (more than 5 on the GPUs measured so far), and one device command may
+run 10. This suite compiles the trainer's programs one at a time, cheapest first, from abstract inputs
+(``jax.eval_shape``: nothing is executed, no scene is simulated), and prints the trace + lower and the XLA compile
+seconds of each as it finishes, so a run stopped at its time limit still says which part took the time:
+
+  network_init   the Q-networks' parameters (tiny canvas)
+  q_maps         both Q maps at all rotations for the B scenes (one acting forward pass)
+  env_reset      ``vmap(env.reset)`` over the B scenes (drop + settle by physics + render)
+  env_step       ``vmap(env.step)`` over the B scenes (one primitive by physics + render + reward)
+  init           the trainer's init (network init + reset + first acting pass + replay)
+  env_chunk      a chunk of physics-only iterations (random actions, auto-reset)
+  learner_chunk  a chunk of network-only iterations (acting, targets, update; the scenes frozen)
+  run_chunk      the real chunk: everything of an iteration
+
+The persistent compilation cache is bypassed (``jax_enable_compilation_cache`` off) so that each figure is a
+compile, not a cache read.
+"""
+
+from __future__ import annotations
+
+import time
+
+PARTS = ("network_init", "q_maps", "env_reset", "env_step", "init", "env_chunk", "learner_chunk", "run_chunk")
+
+
+def add_arguments(parser) -> None:
+  parser.add_argument("--config", default="paper", help="named training config (experiments/configs.py)")
+  parser.add_argument("--batch", type=int, default=None, help="scenes B (default: the config's)")
+  parser.add_argument("--iters", type=int, default=1, help="iterations per chunk (the scan body compiles once)")
+  parser.add_argument("--parts", default=",".join(PARTS), help=f"comma list, in this order, of {', '.join(PARTS)}")
+  parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+
+def _parts(text: str) -> list[str]:
+  parts = [p.strip() for p in text.split(",") if p.strip()]
+  unknown = sorted(set(parts) - set(PARTS))
+  if unknown or not parts:
+    raise SystemExit(f"--parts: unknown {unknown or 'empty list'}; choose from {', '.join(PARTS)}")
+  return parts
+
+
+def run(args) -> dict:
+  import jax
+  import jax.numpy as jnp
+
+  from experiments import configs as configs_lib
+  from experiments.common import device_info, write_json_atomic
+  from mjx_grasp.agents import dqn
+
+  parts = _parts(args.parts)
+  jax.config.update("jax_enable_compilation_cache", False)
+  overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
+                                      f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
+  if args.batch is not None:
+    overrides.append(f"train.num_scenes={args.batch}")
+  cfg = configs_lib.get_config(args.config, overrides)
+  t0 = time.perf_counter()
+  trainer = dqn.make_train(cfg.train)
+  build_s = time.perf_counter() - t0
+  env, network, b = trainer.env, trainer.network, cfg.train.num_scenes
+  hparams = configs_lib.make_hparams(cfg, env)
+  rng = jax.random.PRNGKey(cfg.seed)
+  keys = jax.random.split(rng, b)
+  num_objects = jnp.int32(cfg.train.phases[-1][1])  # traced, as in the trainer
+
+  # Abstract arguments of every part (shapes and dtypes only).
+  state = jax.eval_shape(trainer.init, rng, hparams)
+  variables = {"params": state.params, **state.net_state}
+  obs = state.env_state.obs
+  reset_batch = jax.vmap(env.reset, in_axes=(0, None))
+  step_batch = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+  programs = {
+      "network_init": (network.init, (rng,)),
+      "q_maps": (network.apply, (variables, obs.colour, obs.depth, obs.target_mask)),
+      "env_reset": (reset_batch, (keys, num_objects)),
+      "env_step": (step_batch, (state.env_state, state.action, keys, hparams.reward_weights)),
+      "init": (trainer.init, (rng, hparams)),
+      "env_chunk": (trainer.env_chunk, (state, hparams)),
+      "learner_chunk": (trainer.learner_chunk, (state, hparams)),
+      "run_chunk": (trainer.run_chunk, (state, hparams)),
+  }
+  result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": args.iters, "build_s": build_s,
+            "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network),
+            "object_pool": list(cfg.train.env.scene.object_pool), "parts": {}}
+  print(f"[bench compile] {cfg.name}: {b} scenes, parts {', '.join(parts)}", flush=True)
+  for name in parts:
+    fn, fn_args = programs[name]
+    jitted = fn if hasattr(fn, "lower") else jax.jit(fn)
+    print(f"[bench compile] {name}: tracing and lowering ...", flush=True)
+    t0 = time.perf_counter()
+    lowered = jitted.lower(*fn_args)
+    lower_s = time.perf_counter() - t0
+    print(f"[bench compile] {name}: lowered in {lower_s:.1f} s; compiling ...", flush=True)
+    t0 = time.perf_counter()
+    lowered.compile()
+    compile_s = time.perf_counter() - t0
+    result["parts"][name] = {"lower_s": lower_s, "compile_s": compile_s}
+    print(f"{name}: lower {lower_s:.1f} s, compile {compile_s:.1f} s", flush=True)
+    if args.json:  # a part at a time, so that a run stopped at its time limit keeps what it measured
+      write_json_atomic(args.json, {"suite": "compile", "device": device_info(), "partial": True, **result})
+  return result
