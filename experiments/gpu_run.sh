@@ -14,7 +14,8 @@
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
-#                      program of its own: on an H200 the paper-size init + chunk alone take > 5 min to compile)
+#                      program of its own: on an H200 the paper-size init + chunk alone take > 5 min to compile,
+#                      on an H100 with the autotuner off init alone does)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
 #                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
@@ -25,11 +26,6 @@
 #                        mkdir -p .jax_cache && cat <files_at>/jax_cache.tgz.* | tar xz -C .jax_cache
 #                      and carried, a later lease on the same kind of GPU starts with those programs compiled (the
 #                      paper-size trainer compiles for > 5 min on an H200)
-#
-# The trainer stages (bench-train, bench-compile, train-paper, eval-paper) compile with TRAIN_XLA_FLAGS added to XLA_FLAGS, by
-# default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200 was still timing convolution kernels 4
-# minutes into the paper-size compile. They share the flags, so train-paper and eval-paper find bench-train's programs
-# in the compilation cache (the flags are part of its key).
 #   catch-explore      ball-catch sweeps (CATCH_GRID x 2 seeds, one vmapped call each) for each static variant of
 #                      CATCH_VARIANTS (';'-separated lists of --set overrides), CATCH_EXPLORE_S s each. The
 #                      default 8 x 2 runs x 256 trials = 4,096 trials per update: ~300 s of the H100 for the
@@ -39,6 +35,11 @@
 #                      The catch trainer is latency-bound on the GPU up to ~16k trials (~60 ms per update), so the
 #                      six default 4,920-update trainings take ~30 min: run it with CATCH_SET="num_iterations=1640
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
+#
+# The trainer stages (bench-train, bench-compile, train-paper, eval-paper) compile with TRAIN_XLA_FLAGS added to
+# XLA_FLAGS, by default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200 was still timing
+# convolution kernels 4 minutes into the paper-size compile. They share the flags, so train-paper and eval-paper find
+# bench-train's programs in the compilation cache (the flags are part of its key).
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
 # checkpoints) is packed into $OUT/results.tgz after each stage. MuJoCo wheels are carried in .whl/ (the machine

@@ -226,7 +226,7 @@ class QNetwork:
     dummy = jnp.zeros((1, side, side, 5), jnp.float32)
     # The parameters are drawn with XLA's RandomBitGenerator ("rbg"), seeded from `rng`. With the default threefry,
     # each of the paper net's 458 tensors gets its own unrolled hash in the compiled program: on the 2-core CPU the
-    # init compiled in 47 s against 23 s with rbg (a compile-time cost on every new run, where the GPU has shown
+    # init compiled in 45-47 s against 22-26 s with rbg (a compile-time cost on every new run, where the GPU has shown
     # the paper-size trainer's init compiling for over 5 minutes). Same `rng`, same parameters on one machine.
     init_key = jax.random.wrap_key_data(jax.random.bits(rng, (4,), jnp.uint32), impl="rbg")
     variables = self.model.init(init_key, dummy, False)
