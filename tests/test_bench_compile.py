@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import jax
 import pytest
 
 from experiments import bench
@@ -11,6 +12,7 @@ from experiments import bench
 
 def test_compile_breakdown_compiles_each_part_and_writes_its_seconds(tmp_path):
   out = tmp_path / "compile.json"
+  cache_setting = jax.config.jax_enable_compilation_cache
   assert bench.main(["--suite", "compile", "--config", "smoke", "--parts", "network_init,q_maps,learner_chunk",
                      "--json", str(out)]) == 0
   result = json.loads(out.read_text())
@@ -19,6 +21,7 @@ def test_compile_breakdown_compiles_each_part_and_writes_its_seconds(tmp_path):
   for name, part in result["parts"].items():
     assert part["lower_s"] > 0 and part["compile_s"] > 0, name
   assert result["scenes"] == 2 and result["object_pool"] == ["cube", "plank"]
+  assert jax.config.jax_enable_compilation_cache == cache_setting  # bypassed for the benchmark only
 
 
 def test_compile_breakdown_names_an_unknown_part():

@@ -43,14 +43,24 @@ def _parts(text: str) -> list[str]:
 
 def run(args) -> dict:
   import jax
+
+  parts = _parts(args.parts)
+  cache_was_on = jax.config.jax_enable_compilation_cache
+  jax.config.update("jax_enable_compilation_cache", False)
+  try:
+    return _run(args, parts)
+  finally:  # the caller's setting back (the test suite runs this in a process that uses the cache)
+    jax.config.update("jax_enable_compilation_cache", cache_was_on)
+
+
+def _run(args, parts: list[str]) -> dict:
+  import jax
   import jax.numpy as jnp
 
   from experiments import configs as configs_lib
   from experiments.common import device_info, write_json_atomic
   from mjx_grasp.agents import dqn
 
-  parts = _parts(args.parts)
-  jax.config.update("jax_enable_compilation_cache", False)
   overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
                                       f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
   if args.batch is not None:
