@@ -58,14 +58,11 @@ def _run(args, parts: list[str]) -> dict:
   import jax.numpy as jnp
 
   from experiments import configs as configs_lib
+  from experiments.benchmarks.train import chunk_config
   from experiments.common import device_info, write_json_atomic
   from mjx_grasp.agents import dqn
 
-  overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
-                                      f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
-  if args.batch is not None:
-    overrides.append(f"train.num_scenes={args.batch}")
-  cfg = configs_lib.get_config(args.config, overrides)
+  cfg = chunk_config(args)
   t0 = time.perf_counter()
   trainer = dqn.make_train(cfg.train)
   build_s = time.perf_counter() - t0

@@ -26,6 +26,18 @@ def add_arguments(parser) -> None:
                            "minutes at the paper's sizes)")
 
 
+def chunk_config(args):
+  """The named config (``args.config`` + ``--set`` overrides) run as one chunk of ``args.iters`` iterations, at
+  ``args.batch`` scenes when given: what a trainer benchmark times or compiles."""
+  from experiments import configs as configs_lib
+
+  overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
+                                      f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
+  if args.batch is not None:
+    overrides.append(f"train.num_scenes={args.batch}")
+  return configs_lib.get_config(args.config, overrides)
+
+
 def _time_chunk(fn, state, hparams, repeats):
   import jax
 
@@ -50,11 +62,7 @@ def run(args) -> dict:
   from mjx_grasp.agents import dqn
   from mjx_grasp.agents import replay as replay_lib
 
-  overrides = list(args.overrides) + [f"train.iterations_per_chunk={args.iters}",
-                                      f"train.num_iterations={args.iters}", f"checkpoint_every={args.iters}"]
-  if args.batch is not None:
-    overrides.append(f"train.num_scenes={args.batch}")
-  cfg = configs_lib.get_config(args.config, overrides)
+  cfg = chunk_config(args)
   trainer = dqn.make_train(cfg.train)
   hparams = configs_lib.make_hparams(cfg, trainer.env)
   print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes; compiling init ...", flush=True)
