@@ -14,13 +14,14 @@
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
-#                      program of its own: on an H200 the paper-size init + chunk alone take > 5 min to compile,
-#                      on an H100 with the autotuner off init alone does)
+#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init 96 s)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
 #                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
-#   eval-paper         its checkpoint on the 8 hard scenarios x 20 trials
+#   eval-paper         its checkpoint on EVAL_SCENARIOS (default the 8 hard scenarios) x 20 trials; EVAL_ONLY_POOL=1
+#                      keeps only the scenarios made of POOL's shapes (copied to $WORK/eval_scenarios), so that the
+#                      evaluator's world compiles the training pool's mesh pairs and not the whole block set's
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz.NN, 15 MiB pieces (the device
 #                      returns files of 16 MiB at most); unpacked here with
 #                        mkdir -p .jax_cache && cat <files_at>/jax_cache.tgz.* | tar xz -C .jax_cache
@@ -135,8 +136,21 @@ for s in "$@"; do
         --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$PAPER_CHUNK --set q_map_figures=2 \
         "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-} ;;
     eval-paper)
+      scen=${EVAL_SCENARIOS:-experiments/scenarios/hard}
+      if [ -n "${EVAL_ONLY_POOL:-}" ] && [ -n "$POOL" ]; then
+        rm -rf "$WORK/eval_scenarios" && mkdir -p "$WORK/eval_scenarios"
+        $PY - "$scen" "$WORK/eval_scenarios" "$POOL" <<'PYEOF'
+import json, pathlib, shutil, sys
+src, dst, pool = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), set(sys.argv[3].split(","))
+for f in sorted(src.glob("*.json")):
+  if {o["shape"] for o in json.loads(f.read_text())["objects"]} <= pool:
+    shutil.copy(f, dst)
+print("eval scenarios made of the pool's shapes:", ", ".join(p.name for p in sorted(dst.iterdir())) or "none")
+PYEOF
+        scen=$WORK/eval_scenarios
+      fi
       stage eval-paper ${EVAL_S:-150} "${trainer[@]}" $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
-        --scenarios experiments/scenarios/hard --trials 20 --out "$WORK/eval_paper_hard.json" ;;
+        --scenarios "$scen" --trials 20 --out "$WORK/eval_paper_hard.json" ;;
     save-cache)
       tar czf /tmp/jax_cache.tgz -C "$JAX_COMPILATION_CACHE_DIR" . 2>/dev/null
       size=$(stat -c %s /tmp/jax_cache.tgz 2>/dev/null || echo 0)
