@@ -697,6 +697,9 @@ def main(argv: list[str] | None = None) -> int:
   p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
   p.add_argument("--out", default=None, help="JSON file for the ranking")
   args = parser.parse_args(argv)
+  from experiments.common import enable_compilation_cache
+
+  enable_compilation_cache()
   try:
     return {"train": cmd_train, "evaluate": cmd_evaluate, "reproduce": cmd_reproduce,
             "sweep": cmd_sweep}[args.command](args)

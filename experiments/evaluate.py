@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, write_json_atomic
 
 CHECKPOINTS = "checkpoints"
 
@@ -183,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: newest)")
   parser.add_argument("--out", required=True, help="result JSON path")
   args = parser.parse_args(argv)
+  enable_compilation_cache()
   try:
     result = evaluate_run(args.checkpoint, args.scenarios, args.trials, args.max_actions,
                           args.seed, args.step)

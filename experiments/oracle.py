@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from experiments.common import device_info, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, write_json_atomic
 from mjx_grasp.push_grasp import objects, primitives, scene
 
 # Shapes exempt from the 0.95 bar: the disc stands on its rim and topples.
@@ -126,6 +126,7 @@ def main(argv=None) -> int:
                       help=f"subset of {objects.SHAPES}")
   parser.add_argument("--json", default=None, help="write results here")
   args = parser.parse_args(argv)
+  enable_compilation_cache()
   if args.trials < 1:
     parser.error("--trials must be >= 1")
   for s in args.shapes:

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, write_json_atomic
 
 # Method -> (base config name, what it is). The paper's Table 2 compares the
 # first four; Table 4 ablates attention and the dense reward.
@@ -267,6 +267,7 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every method's config")
   args = parser.parse_args(argv)
+  enable_compilation_cache()
   from mjx_grasp.push_grasp import scenarios as scen_lib
 
   try:

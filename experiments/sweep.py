@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, write_json_atomic
 
 
 def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], gammas: list[float] | None = None,
@@ -91,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--gamma", type=float, nargs="+", default=None)
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
   args = parser.parse_args(argv)
+  enable_compilation_cache()
   try:
     cfg = configs_lib.get_config(args.config, args.overrides)
     sweep(cfg, args.out, args.seeds, args.lr, args.gamma)

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, write_json_atomic
+from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, write_json_atomic
 
 CHECKPOINTS = "checkpoints"
 METRICS = "metrics.jsonl"
@@ -253,6 +253,9 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--time-limit-s", type=float, default=None,
                       help="stop (checkpointed, summarised) after the chunk that crosses this wall time; rerun resumes")
   args = parser.parse_args(argv)
+  cache = enable_compilation_cache()
+  if cache:
+    print(f"[train] compilation cache: {cache} ({CACHE_ENV}=off turns it off)", flush=True)
   try:
     if args.time_limit_s is not None and args.time_limit_s <= 0:
       raise ValueError(f"--time-limit-s must be > 0 seconds, got {args.time_limit_s}")

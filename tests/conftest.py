@@ -3,12 +3,24 @@ test that needs a compiled scene or primitive reuses these."""
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
+
 import jax
 import jax.numpy as jnp
 import pytest
 from mujoco import mjx
 
+from experiments.common import CACHE_ENV
 from mjx_grasp.push_grasp import primitives, scene
+
+# The command-line tools turn JAX's persistent compilation cache on (experiments/common.py). The tests' runs, in
+# this process and in the subprocesses they start, share one folder of their own, never the user's ~/.cache.
+if CACHE_ENV not in os.environ:
+  os.environ[CACHE_ENV] = tempfile.mkdtemp(prefix="mjx_grasp_test_cache_")
+  atexit.register(shutil.rmtree, os.environ[CACHE_ENV], True)
 
 
 @pytest.fixture(scope="session")

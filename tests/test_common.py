@@ -1,0 +1,43 @@
+"""The command-line tools' persistent compilation cache: where it goes, how it is turned off, that it is used.
+
+Each case runs in a subprocess: JAX reads its cache settings once per process.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+PROBE = r"""
+import jax, jax.numpy as jnp
+from experiments.common import enable_compilation_cache
+jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
+print('DIR', enable_compilation_cache())
+jax.jit(lambda x: jnp.sin(x) * 2.0 + 1.0)(jnp.ones(7)).block_until_ready()
+"""
+
+
+def _probe(tmp_path, **env_vars):
+  env = {k: v for k, v in os.environ.items() if k not in ("MJX_GRASP_COMPILATION_CACHE", "JAX_COMPILATION_CACHE_DIR",
+                                                         "XDG_CACHE_HOME")}
+  env.update(env_vars, XDG_CACHE_HOME=str(tmp_path / "xdg"))
+  out = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+                       check=True)
+  return next(line.split(" ", 1)[1] for line in out.stdout.splitlines() if line.startswith("DIR "))
+
+
+def test_cache_defaults_to_the_user_cache_folder_and_stores_programs(tmp_path):
+  folder = _probe(tmp_path)
+  assert folder == str(tmp_path / "xdg" / "mjx_grasp" / "jax")
+  assert os.listdir(folder), "the compiled program was not written to the cache"
+
+
+def test_cache_folder_can_be_chosen_or_turned_off(tmp_path):
+  assert _probe(tmp_path, MJX_GRASP_COMPILATION_CACHE=str(tmp_path / "mine")) == str(tmp_path / "mine")
+  assert os.listdir(tmp_path / "mine")
+  assert _probe(tmp_path, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax_own")) == str(tmp_path / "jax_own")
+  assert _probe(tmp_path, MJX_GRASP_COMPILATION_CACHE="off") == "None"
+  assert not (tmp_path / "xdg").exists()  # off means nothing written anywhere
