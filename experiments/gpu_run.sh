@@ -140,12 +140,13 @@ for s in "$@"; do
       if [ -n "${EVAL_ONLY_POOL:-}" ] && [ -n "$POOL" ]; then
         rm -rf "$WORK/eval_scenarios" && mkdir -p "$WORK/eval_scenarios"
         $PY - "$scen" "$WORK/eval_scenarios" "$POOL" <<'PYEOF'
-import json, pathlib, shutil, sys
-src, dst, pool = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), set(sys.argv[3].split(","))
-for f in sorted(src.glob("*.json")):
-  if {o["shape"] for o in json.loads(f.read_text())["objects"]} <= pool:
-    shutil.copy(f, dst)
-print("eval scenarios made of the pool's shapes:", ", ".join(p.name for p in sorted(dst.iterdir())) or "none")
+import os, shutil, sys
+from mjx_grasp.push_grasp.scenarios import load_scenario
+src, dst, pool = sys.argv[1], sys.argv[2], set(sys.argv[3].split(","))
+for name in sorted(n for n in os.listdir(src) if n.endswith((".json", ".txt"))):  # as load_scenarios reads them
+  if set(load_scenario(os.path.join(src, name)).shapes) <= pool:
+    shutil.copy(os.path.join(src, name), dst)
+print("eval scenarios made of the pool's shapes:", ", ".join(sorted(os.listdir(dst))) or "none")
 PYEOF
         scen=$WORK/eval_scenarios
       fi

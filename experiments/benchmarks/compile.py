@@ -1,6 +1,6 @@
 """Where the trainer's compile time goes: ``python -m experiments.bench --suite compile [--config paper]``.
 
-The paper-size trainer compiles for minutes (more than 5 on the GPUs measured so far), and one device command may
+The paper-size trainer compiles for minutes (its init alone 96 s on an H100, README), and one device command may
 run 10. This suite compiles the trainer's programs one at a time, cheapest first, from abstract inputs
 (``jax.eval_shape``: nothing is executed, no scene is simulated), and prints the trace + lower and the XLA compile
 seconds of each as it finishes, so a run stopped at its time limit still says which part took the time:
