@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import tempfile
+import time
 from typing import Any
 
 
@@ -62,6 +63,80 @@ def enable_compilation_cache(log=print) -> str | None:
     return None
   jax.config.update("jax_compilation_cache_dir", path)
   return path
+
+
+def format_eta(seconds: float) -> str:
+  seconds = int(max(seconds, 0))
+  return f"{seconds // 3600:d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
+
+
+def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
+               log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+  """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs.
+
+  The same programs as ``jax.jit(jax.vmap(trainer.train))`` split at the chunk boundary, so that the Python loop
+  between chunks can print progress (iteration, actions/s, ETA, the runs' mean loss and success) and stop at a
+  time limit with the chunks finished so far: a sweep or a reproduction of minutes no longer runs silent, and one
+  that runs out of time still has a trained state to evaluate.
+
+  Args:
+    trainer: a ``dqn.Trainer``.
+    rngs: (runs, 2) keys; hparams: an ``HParams`` pytree whose leaves have a leading runs axis.
+    label: the progress lines' prefix.
+    time_limit_s: stop after the first chunk that ends past this many seconds (None: run every chunk).
+
+  Returns:
+    (states, metrics, info): the vmapped runner states, numpy metrics of shape (runs, iterations done) per key,
+    and {"iterations", "iterations_planned", "stopped_early", "wall_s", "first_chunk_s_incl_compile",
+    "init_s_incl_compile", "actions_per_s_after_first_chunk", "failures" (run index -> reason)}.
+  """
+  import jax
+  import numpy as np
+
+  from mjx_grasp.agents.dqn import FAILURE_REASONS
+
+  cfg = trainer.config
+  runs = int(np.shape(rngs)[0])
+  per_chunk, total, scenes = cfg.iterations_per_chunk, cfg.num_iterations, cfg.num_scenes
+  init = jax.jit(jax.vmap(trainer.init))
+  chunk = jax.jit(jax.vmap(trainer.run_chunk))
+  t0 = time.time()
+  states = jax.block_until_ready(init(rngs, hparams))
+  init_s = time.time() - t0
+  log(f"[{label}] {runs} runs x {scenes} scenes: init in {init_s:.1f} s (incl. compile)")
+  t_start, done, first_chunk_s, parts = time.time(), 0, None, []
+  while done < total:
+    tc = time.time()
+    states, metrics = chunk(states, hparams)
+    metrics = jax.device_get(metrics)  # (runs, per_chunk) per key
+    dt = time.time() - tc
+    first_chunk_s = dt if first_chunk_s is None else first_chunk_s
+    done += per_chunk
+    parts.append(metrics)
+    rate = runs * per_chunk * scenes / max(dt, 1e-9)  # the first chunk's includes its compile
+    mean = {k: float(np.mean(v)) for k, v in metrics.items()}
+    log(f"[{label}] it {done}/{total}  {rate:.1f} actions/s  ETA {format_eta((total - done) * dt / per_chunk)}  "
+        f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
+        f"target {mean['target_success']:.2f}  (means over {runs} runs)")
+    if time_limit_s is not None and time.time() - t0 >= time_limit_s and done < total:
+      log(f"[{label}] time limit of {time_limit_s:.0f} s reached at iteration {done}/{total}: stopping here")
+      break
+  wall = time.time() - t_start
+  metrics = {k: np.concatenate([m[k] for m in parts], axis=1) for k in parts[0]}
+  failed = np.asarray(jax.device_get(states.failure.failed)).reshape(runs)
+  reasons = np.asarray(jax.device_get(states.failure.reason)).reshape(runs)
+  failures = {int(i): FAILURE_REASONS.get(int(reasons[i]), "unknown") for i in np.flatnonzero(failed)}
+  if failures:  # the whole-run call never stops early, so say which runs saw one and what
+    log(f"[{label}] warning: failures recorded in runs {failures} (run a failing setting on its own with "
+        "experiments.train to stop at it with the scene saved)")
+  steady = (done - per_chunk) * scenes * runs
+  info = {
+      "iterations": done, "iterations_planned": total, "stopped_early": done < total, "wall_s": wall,
+      "init_s_incl_compile": init_s, "first_chunk_s_incl_compile": first_chunk_s,
+      "actions_per_s_after_first_chunk": steady / max(wall - first_chunk_s, 1e-9) if steady > 0 else None,
+      "failures": failures,
+  }
+  return states, metrics, info
 
 
 def write_json_atomic(path: str, payload: Any) -> None:

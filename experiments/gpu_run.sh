@@ -22,6 +22,11 @@
 #   eval-paper         its checkpoint on EVAL_SCENARIOS (default the 8 hard scenarios) x 20 trials; EVAL_ONLY_POOL=1
 #                      keeps only the scenarios made of POOL's shapes (copied to $WORK/eval_scenarios), so that the
 #                      evaluator's world compiles the training pool's mesh pairs and not the whole block set's
+#   reproduce-paper    experiments.reproduce for REPRO_METHODS (default "ours grasping_only"), REPRO_SEEDS seeds (1)
+#                      vmapped per method, REPRO_ITERS iterations (100) x PAPER_SCENES scenes, pool POOL, train-paper's
+#                      overrides (REPRO_SET adds more), evaluated on the hard scenarios (EVAL_ONLY_POOL as eval-paper);
+#                      REPRO_TIME bounds each method's training (s, compile included; it is then evaluated as
+#                      trained); REPRO_PRESET=smoke checks the stage on a CPU
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz.NN, 15 MiB pieces (the device
 #                      returns files of 16 MiB at most); unpacked here with
 #                        mkdir -p .jax_cache && cat <files_at>/jax_cache.tgz.* | tar xz -C .jax_cache
@@ -103,6 +108,23 @@ bench_catch() {  # bench_catch NAME ENVS [ARGS...]: the catch benchmark (default
     --json "$WORK/${name//-/_}.json"
 }
 
+eval_scenarios() {  # eval_scenarios SRC DST: prints the scenario folder to evaluate on (DST when filtered)
+  # EVAL_ONLY_POOL=1 keeps only SRC's scenarios made of POOL's shapes, copied to DST, so that the evaluator's world
+  # compiles the training pool's mesh pairs and not the whole block set's.
+  if [ -z "${EVAL_ONLY_POOL:-}" ] || [ -z "$POOL" ]; then echo "$1"; return; fi
+  rm -rf "$2" && mkdir -p "$2"
+  $PY - "$1" "$2" "$POOL" >&2 <<'PYEOF'
+import os, shutil, sys
+from mjx_grasp.push_grasp.scenarios import load_scenario
+src, dst, pool = sys.argv[1], sys.argv[2], set(sys.argv[3].split(","))
+for name in sorted(n for n in os.listdir(src) if n.endswith((".json", ".txt"))):  # as load_scenarios reads them
+  if set(load_scenario(os.path.join(src, name)).shapes) <= pool:
+    shutil.copy(os.path.join(src, name), dst)
+print("eval scenarios made of the pool's shapes:", ", ".join(sorted(os.listdir(dst))) or "none")
+PYEOF
+  echo "$2"
+}
+
 for s in "$@"; do
   case $s in
     bench-net)
@@ -136,22 +158,21 @@ for s in "$@"; do
         --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$PAPER_CHUNK --set q_map_figures=2 \
         "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-} ;;
     eval-paper)
-      scen=${EVAL_SCENARIOS:-experiments/scenarios/hard}
-      if [ -n "${EVAL_ONLY_POOL:-}" ] && [ -n "$POOL" ]; then
-        rm -rf "$WORK/eval_scenarios" && mkdir -p "$WORK/eval_scenarios"
-        $PY - "$scen" "$WORK/eval_scenarios" "$POOL" <<'PYEOF'
-import os, shutil, sys
-from mjx_grasp.push_grasp.scenarios import load_scenario
-src, dst, pool = sys.argv[1], sys.argv[2], set(sys.argv[3].split(","))
-for name in sorted(n for n in os.listdir(src) if n.endswith((".json", ".txt"))):  # as load_scenarios reads them
-  if set(load_scenario(os.path.join(src, name)).shapes) <= pool:
-    shutil.copy(os.path.join(src, name), dst)
-print("eval scenarios made of the pool's shapes:", ", ".join(sorted(os.listdir(dst))) or "none")
-PYEOF
-        scen=$WORK/eval_scenarios
-      fi
+      scen=$(eval_scenarios "${EVAL_SCENARIOS:-experiments/scenarios/hard}" "$WORK/eval_scenarios")
       stage eval-paper ${EVAL_S:-150} "${trainer[@]}" $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios "$scen" --trials 20 --out "$WORK/eval_paper_hard.json" ;;
+    reproduce-paper)
+      # The paper's tables at REPRO_ITERS x PAPER_SCENES (pool POOL), one vmapped call of REPRO_SEEDS seeds per method,
+      # evaluated on the hard scenarios only (EVAL_ONLY_POOL=1: those made of POOL's shapes). Methods run one after
+      # another and results.json is rewritten after each, so a stage that runs out of time keeps the finished ones.
+      rm -rf "$WORK/repro_scenarios" && mkdir -p "$WORK/repro_scenarios"
+      hard=$(eval_scenarios "${EVAL_SCENARIOS:-experiments/scenarios/hard}" "$WORK/repro_scenarios/hard")
+      [ "$hard" = "$WORK/repro_scenarios/hard" ] || cp -r "$hard" "$WORK/repro_scenarios/hard"
+      stage reproduce-paper ${REPRO_S:-540} "${trainer[@]}" $PY -m experiments.reproduce --out "$WORK/reproduce" \
+        --preset ${REPRO_PRESET:-paper} --methods ${REPRO_METHODS:-ours grasping_only} --seeds ${REPRO_SEEDS:-1} --trials 20 \
+        --random-scenes ${REPRO_RANDOM:-0} --scenarios "$WORK/repro_scenarios" "${train_set[@]}" \
+        --set train.num_iterations=${REPRO_ITERS:-100} --set train.iterations_per_chunk=$PAPER_CHUNK \
+        ${REPRO_TIME:+--time-limit-s $REPRO_TIME} ${REPRO_SET:-} ;;
     save-cache)
       tar czf /tmp/jax_cache.tgz -C "$JAX_COMPILATION_CACHE_DIR" . 2>/dev/null
       size=$(stat -c %s /tmp/jax_cache.tgz 2>/dev/null || echo 0)

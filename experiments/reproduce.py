@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, enable_compilation_cache, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, train_runs, write_json_atomic
 
 # Method -> (base config name, what it is). The paper's Table 2 compares the
 # first four; Table 4 ablates attention and the dense reward.
@@ -89,8 +89,12 @@ def _random_scenarios(env_cfg: Any, count: int, num_objects: int, seed: int):
 
 
 def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_sets: dict,
-               trials: int, max_actions: int, log=print) -> dict:
-  """Trains ``seeds`` seeds of one method in one vmapped call and evaluates each."""
+               trials: int, max_actions: int, time_limit_s: float | None = None, log=print) -> dict:
+  """Trains ``seeds`` seeds of one method side by side (vmapped) and evaluates each.
+
+  ``time_limit_s`` bounds the training (compile included): it stops after the chunk that passes it, and the
+  method is evaluated as trained so far (``training.iterations`` says how far).
+  """
   import jax
   import jax.numpy as jnp
 
@@ -104,10 +108,10 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
   hparams = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * seeds), hp)
   rngs = jnp.stack([jax.random.PRNGKey(cfg.seed + s) for s in range(seeds)])
   t0 = time.time()
-  states, metrics = jax.jit(jax.vmap(trainer.train))(rngs, hparams)
-  metrics = jax.device_get(metrics)
+  states, metrics, run_info = train_runs(trainer, rngs, hparams, label=f"reproduce {method}",
+                                         time_limit_s=time_limit_s, log=log)
   train_wall = time.time() - t0
-  log(f"[reproduce] {method}: trained {seeds} seeds x {cfg.train.num_iterations} iterations x "
+  log(f"[reproduce] {method}: trained {seeds} seeds x {run_info['iterations']} iterations x "
       f"{cfg.train.num_scenes} scenes in {train_wall:.1f} s (incl. compile)")
 
   ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(cfg.train.grasping_only))
@@ -145,6 +149,10 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
   target = np.asarray(metrics["target_success"]) * grasps
   training = {
       "train_wall_s": train_wall,
+      "iterations": run_info["iterations"],
+      "iterations_planned": run_info["iterations_planned"],
+      "actions_per_s_after_first_chunk": run_info["actions_per_s_after_first_chunk"],
+      "failures": run_info["failures"],
       "curves": {k: np.asarray(metrics[k]).tolist() for k in ("target_success", "grasp_success", "loss")
                  if k in metrics},
       "target_grasps_total": np.sum(target, axis=1).tolist(),
@@ -212,11 +220,13 @@ def write_tables(results: dict, path: str) -> str:
             "Target grasps = successful target grasps summed over all training actions of all scenes; "
             "iteration to 80 % = first iteration whose moving-average target success reaches 80 % of its final "
             "value (the paper's Table 5 is one of these two; its OCR does not say which).", "",
-            "| method | target grasps in training | iteration to 80 % | train wall time (s) |", "|---|---|---|---|"]
+            "| method | iterations trained | target grasps in training | iteration to 80 % | train wall time (s) |",
+            "|---|---|---|---|---|"]
   for m, r in methods.items():
     t = r["training"]
-    lines.append(f"| {m} | {_mean_std(t['target_grasps_total'])} | {_mean_std(t['iteration_to_80pct'])} | "
-                 f"{t['train_wall_s']:.0f} |")
+    iterations = f"{t['iterations']} of {t['iterations_planned']}" if "iterations" in t else "-"
+    lines.append(f"| {m} | {iterations} | {_mean_std(t['target_grasps_total'])} | "
+                 f"{_mean_std(t['iteration_to_80pct'])} | {t['train_wall_s']:.0f} |")
   lines += ["", "## Overall per scenario set", "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
             "|---|" + "---|" * len(results["scenario_sets"])]
   for m, r in methods.items():
@@ -262,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--seeds", type=int, default=3)
   parser.add_argument("--trials", type=int, default=20)
   parser.add_argument("--max-actions", type=int, default=20)
+  parser.add_argument("--time-limit-s", type=float, default=None,
+                      help="training budget per method (s, compile included); the method is evaluated as trained")
   parser.add_argument("--random-scenes", type=int, default=8, help="random generator scenes (0: none)")
   parser.add_argument("--scenarios", default=os.path.join(os.path.dirname(__file__), "scenarios"))
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -273,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
   try:
     if args.seeds < 1 or args.trials < 1:
       raise ValueError("--seeds and --trials must be >= 1")
+    if args.time_limit_s is not None and args.time_limit_s <= 0:
+      raise ValueError(f"--time-limit-s must be > 0, got {args.time_limit_s}")
     cfgs = {m: method_config(m, args.preset, args.overrides) for m in args.methods}  # validate all first
     sets = {}
     for name in ("hard", "easy"):
@@ -290,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
   os.makedirs(args.out, exist_ok=True)
   t0 = time.time()
   for m, cfg in cfgs.items():
-    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions)
+    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions, args.time_limit_s)
     results["wall_s"] = time.time() - t0
     write_json_atomic(os.path.join(args.out, "results.json"), results)  # partial results survive a kill
   print(write_tables(results, os.path.join(args.out, "tables.md")))

@@ -2,9 +2,9 @@
 
 ``python -m experiments.sweep --config NAME --out DIR --seeds N --lr a b ... [--gamma g ...] [--set k=v ...]``
 
-Every (seed, lr, gamma) combination is a run; all runs go through
-``jax.jit(jax.vmap(trainer.train))`` at once, so they share one compile and one
-device program. Per-run metrics go to ``DIR/run_XXX/metrics.jsonl``; a table of
+Every (seed, lr, gamma) combination is a run; all runs go through the
+trainer's init and chunk vmapped (``experiments.common.train_runs``), so they
+share one compile and one device program, with a progress line per chunk. Per-run metrics go to ``DIR/run_XXX/metrics.jsonl``; a table of
 the runs (last 10 % of training) to ``DIR/summary.md`` and ``DIR/summary.json``.
 """
 
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import device_info, enable_compilation_cache, write_json_atomic
+from experiments.common import device_info, enable_compilation_cache, train_runs, write_json_atomic
 
 
 def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], gammas: list[float] | None = None,
@@ -49,8 +49,7 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
   hparams = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *per_run)
   rngs = jax.numpy.stack([jax.random.PRNGKey(cfg.seed + s) for s, _, _ in grid])
   t0 = time.time()
-  states, metrics = jax.jit(jax.vmap(trainer.train))(rngs, hparams)
-  metrics = jax.device_get(metrics)
+  states, metrics, run_info = train_runs(trainer, rngs, hparams, label="sweep", log=log)
   wall = time.time() - t0
   os.makedirs(out, exist_ok=True)
   rows = []
@@ -70,13 +69,15 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
         "final_loss": float(metrics["loss"][i, -1]),
         "finite": bool(np.all(np.isfinite(metrics["loss"][i]))),
     })
-  summary = {"config": cfg.name, "runs": rows, "wall_s_incl_compile": wall, "device": device_info()}
+  summary = {"config": cfg.name, "runs": rows, "wall_s_incl_compile": wall,
+             "actions_per_s_after_first_chunk": run_info["actions_per_s_after_first_chunk"],
+             "device": device_info()}
   write_json_atomic(os.path.join(out, "summary.json"), summary)
   lines = ["| run | seed | lr | gamma | grasp success | target success | loss (last 10 %) |", "|---|---|---|---|---|---|---|"]
   lines += [f"| {r['run']} | {r['seed']} | {r['learning_rate']:g} | {r['gamma']:g} | {r['grasp_success']:.3f} | "
             f"{r['target_success']:.3f} | {r['loss']:.4f} |" for r in rows]
   with open(os.path.join(out, "summary.md"), "w") as f:
-    f.write(f"Sweep of config `{cfg.name}`: {len(grid)} runs in one vmapped call, {wall:.1f} s incl. compile "
+    f.write(f"Sweep of config `{cfg.name}`: {len(grid)} runs vmapped side by side, {wall:.1f} s incl. compile "
             f"on {summary['device']['name']}\n\n" + "\n".join(lines) + "\n")
   log("\n".join(lines))
   return summary

@@ -60,11 +60,6 @@ def _load_metrics(path: str) -> list[dict]:
   return rows
 
 
-def _format_eta(seconds: float) -> str:
-  seconds = int(max(seconds, 0))
-  return f"{seconds // 3600:d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
-
-
 def run(
     cfg: configs_lib.RunConfig,
     out: str,
@@ -154,7 +149,7 @@ def run(
       eta = (total - iteration) * scenes / max(rate, 1e-9)
       mean = {k: float(np.mean(v)) for k, v in metrics.items()}
       log(
-          f"[train] it {iteration}/{total}  {rate:.1f} actions/s  ETA {_format_eta(eta)}  "
+          f"[train] it {iteration}/{total}  {rate:.1f} actions/s  ETA {format_eta(eta)}  "
           f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
           f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
           + (f"  physics failures {int(np.sum(metrics['physics_failures']))}"

@@ -22,7 +22,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 from toy_world import ToyConfig, ToyWorld  # noqa: E402
 
-from experiments import configs, sweep, train  # noqa: E402
+from experiments import common, configs, sweep, train  # noqa: E402
 from mjx_grasp.agents import dqn, replay  # noqa: E402
 from networks.q_maps import QNetConfig  # noqa: E402
 
@@ -106,6 +106,28 @@ def test_vmapped_seeds_differ_and_lr_sweep_is_one_call(toy, tmp_path):
   assert losses[(seeds[0], 1e-4)] != losses[(seeds[1], 1e-4)]  # seeds give different runs
   assert losses[(seeds[0], 1e-4)] != losses[(seeds[0], 1e-2)]  # so do learning rates
   assert (tmp_path / "summary.md").exists()
+
+
+def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(toy):
+  cfg, env, trainer, hp = toy
+  rngs = jnp.stack([jax.random.PRNGKey(7), jax.random.PRNGKey(8)])
+  hparams = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * 2), hp)
+  lines = []
+  states, metrics, info = common.train_runs(trainer, rngs, hparams, label="t", log=lines.append)
+  one_states, one_metrics = jax.jit(jax.vmap(trainer.train))(rngs, hparams)
+  assert set(metrics) == set(one_metrics) and metrics["loss"].shape == (2, cfg.train.num_iterations)
+  for k in metrics:
+    np.testing.assert_allclose(metrics[k], np.asarray(one_metrics[k]), rtol=1e-5, atol=1e-6, err_msg=k)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), states.params,
+               one_states.params)
+  assert not info["stopped_early"] and info["iterations"] == cfg.train.num_iterations and not info["failures"]
+  assert sum("actions/s" in line and "ETA" in line for line in lines) == cfg.train.num_chunks  # one per chunk
+
+  _, short, info = common.train_runs(trainer, rngs, hparams, time_limit_s=1e-6, log=lines.append)
+  assert info["stopped_early"] and info["iterations"] == cfg.train.iterations_per_chunk
+  assert short["loss"].shape == (2, cfg.train.iterations_per_chunk)
+  np.testing.assert_allclose(short["loss"], metrics["loss"][:, :cfg.train.iterations_per_chunk], rtol=1e-5)
+  assert "time limit" in lines[-1]
 
 
 def test_physics_blow_up_stops_with_iteration_and_scene_saved(toy, tmp_path):

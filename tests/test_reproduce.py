@@ -1,0 +1,85 @@
+"""experiments.reproduce without training: method configs at a preset's scale, the tables, the figure, bad input.
+
+The training and evaluation it drives are the trainer's and evaluator's (tests/test_dqn.py, tests/test_evaluate.py);
+a whole reproduction of even the smoke preset compiles for ~10 min on 2 CPU cores, so it is not part of the suite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from experiments import reproduce
+
+
+def test_method_configs_keep_their_method_at_the_preset_scale():
+  cfgs = {m: reproduce.method_config(m, "smoke", []) for m in reproduce.METHODS}
+  smoke = cfgs["ours"].train
+  for m, cfg in cfgs.items():  # every method at the smoke preset's size
+    assert cfg.name == m
+    t = cfg.train
+    assert (t.num_scenes, t.num_iterations, t.network.arch, t.env.heightmap.resolution) == \
+        (smoke.num_scenes, smoke.num_iterations, smoke.network.arch, smoke.env.heightmap.resolution)
+  assert cfgs["ours"].train.network.cam and cfgs["ours"].train.env.reward.variant == "dense"
+  assert cfgs["grasping_only"].train.grasping_only and not cfgs["ours"].train.grasping_only
+  assert not cfgs["vpg_target"].train.network.cam and cfgs["vpg_target"].train.env.reward.variant == "sparse"
+  assert cfgs["git"].train.network.shared_trunk and cfgs["git"].train.network.head == "git"
+  assert not cfgs["ablation_dense_no_attention"].train.network.cam
+  assert cfgs["ablation_dense_no_attention"].train.env.reward.variant == "dense"
+  assert cfgs["ablation_neither"].train.env.reward.variant == "sparse"
+  # Overrides apply to every method, and are validated.
+  assert reproduce.method_config("git", "smoke", ["train.num_iterations=6"]).train.num_iterations == 6
+  with pytest.raises(ValueError, match="train.num_scenez"):
+    reproduce.method_config("ours", "smoke", ["train.num_scenez=2"])
+  with pytest.raises(ValueError, match="unknown method"):
+    reproduce.method_config("nope", "smoke", [])
+
+
+def _scenario_result(success, actions):
+  return {"success_rate": success, "mean_actions": actions}
+
+
+def _fake_method(cfg, success_by_seed, iterations=4):
+  seeds = len(success_by_seed)
+  hard = [{"overall": _scenario_result(np.mean(s), 2.0 + i),
+           "scenarios": {f"hard_{j:02d}": _scenario_result(v, 1.0 + j) for j, v in enumerate(s)}}
+          for i, s in enumerate(success_by_seed)]
+  curve = np.linspace(0, 1, iterations)
+  return {"config": reproduce.configs_lib.to_dict(cfg), "description": "", "seeds": seeds,
+          "training": {"train_wall_s": 12.0, "iterations": iterations, "iterations_planned": 2 * iterations,
+                       "curves": {"target_success": [curve.tolist()] * seeds, "loss": [curve.tolist()] * seeds},
+                       "target_grasps_total": [3.0] * seeds, "iteration_to_80pct": [3] * seeds},
+          "evaluation": {"hard": hard}}
+
+
+def test_tables_and_figure_from_results(tmp_path):
+  results = {"preset": "smoke", "seeds": 2, "trials": 5, "max_actions": 20, "scenario_sets": ["hard"],
+             "device": {"name": "test CPU"}, "methods": {
+                 "grasping_only": _fake_method(reproduce.method_config("grasping_only", "smoke", []),
+                                               [[0.0, 0.2], [0.2, 0.2]]),
+                 "ours": _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0, 0.8], [0.6, 1.0]]),
+                 "ablation_neither": _fake_method(reproduce.method_config("ablation_neither", "smoke", []),
+                                                  [[0.5, 0.5], [0.5, 0.5]])}}
+  text = reproduce.write_tables(results, str(tmp_path / "tables.md"))
+  assert (tmp_path / "tables.md").read_text() == text
+  for title in ("Table 2", "Table 3", "Table 4", "Table 5-like", "Overall per scenario set"):
+    assert title in text
+  # Table 2, overall row: mean +- std over seeds of each seed's overall success, in %.
+  overall = [line for line in text.splitlines() if line.startswith("| overall |")][0]
+  assert overall == "| overall | 15.0 +- 5.0 | 85.0 +- 5.0 |"  # grasping-only then ours (Table 2's order)
+  assert "| hard_01 | 20.0 +- 0.0 | 90.0 +- 10.0 |" in text
+  assert "| ours | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 |" in text  # the training table, how far it trained
+  assert "test CPU" in text
+  reproduce.plot_curves(results, str(tmp_path / "curves.png"))
+  assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "0"], "--seeds and --trials must be >= 1"),
+    (["--time-limit-s", "0"], "--time-limit-s must be > 0"),
+    (["--set", "train.num_scenez=2"], "train.num_scenez"),
+])
+def test_bad_arguments_fail_before_anything_compiles(tmp_path, capsys, args, message):
+  assert reproduce.main(["--out", str(tmp_path / "r"), "--preset", "smoke", *args]) == 2
+  assert message in capsys.readouterr().err
+  assert not (tmp_path / "r").exists()  # nothing written
