@@ -98,8 +98,15 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
   cfg = trainer.config
   runs = int(np.shape(rngs)[0])
   per_chunk, total, scenes = cfg.iterations_per_chunk, cfg.num_iterations, cfg.num_scenes
-  init = jax.jit(jax.vmap(trainer.init))
-  chunk = jax.jit(jax.vmap(trainer.run_chunk))
+  if runs == 1:
+    # One run goes through the trainer's own jitted init and chunk, not vmapped ones: the same programs as
+    # ``experiments.train`` of that config, so the persistent compilation cache has them after a training run.
+    def unbatched(fn):
+      return lambda *args: jax.tree.map(lambda x: x[None], fn(*jax.tree.map(lambda x: x[0], args)))
+
+    init, chunk = unbatched(trainer.init), unbatched(trainer.run_chunk)
+  else:
+    init, chunk = jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.run_chunk))
   t0 = time.time()
   states = jax.block_until_ready(init(rngs, hparams))
   init_s = time.time() - t0

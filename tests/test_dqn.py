@@ -123,6 +123,17 @@ def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(
   assert not info["stopped_early"] and info["iterations"] == cfg.train.num_iterations and not info["failures"]
   assert sum("actions/s" in line and "ETA" in line for line in lines) == cfg.train.num_chunks  # one per chunk
 
+  # One run takes the trainer's own (unvmapped) programs: the run `experiments.train` makes of that seed. (Not the
+  # vmapped run of the same key: the rbg parameter draw gives other bits under vmap, as JAX documents.)
+  _, single, _ = common.train_runs(trainer, rngs[1:], jax.tree.map(lambda x: x[1:], hparams), log=lines.append)
+  state = trainer.init(rngs[1], hp)
+  by_chunk = []
+  for _ in range(cfg.train.num_chunks):
+    state, m = trainer.run_chunk(state, hp)
+    by_chunk.append(m)
+  for k in metrics:
+    np.testing.assert_array_equal(single[k], np.concatenate([m[k] for m in by_chunk])[None], err_msg=k)
+
   _, short, info = common.train_runs(trainer, rngs, hparams, time_limit_s=1e-6, log=lines.append)
   assert info["stopped_early"] and info["iterations"] == cfg.train.iterations_per_chunk
   assert short["loss"].shape == (2, cfg.train.iterations_per_chunk)
