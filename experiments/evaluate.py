@@ -71,9 +71,18 @@ def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:
   return variables, int(meta.get("step", meta.get("iteration", -1)))
 
 
-def evaluate_run(run_dir: str, scenario_dir: str, trials: int, max_actions: int = 20,
-                 seed: int = 0, step: int | None = None, log=print) -> dict:
-  """Evaluates a run folder on a scenario folder; returns the result dict."""
+def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int, network_apply: Any = None):
+  """The jitted greedy evaluator of a policy trained with ``train_cfg``.
+
+  The world is the training world with room for ``max_actions`` and, given ``scenarios``, their shapes as its
+  object pool (so it compiles their mesh pairs only); ``scenarios=None`` keeps the training pool (for generator
+  scenes). The network is the config's unless ``network_apply`` is given.
+
+  Returns:
+    (evaluate, slots, eval_config): ``evaluate(variables, rng, *slots, trials)`` runs every trial of every scenario
+    in one batch and returns per-scenario arrays (``mjx_grasp.agents.evaluate.summarise`` reads them); ``slots``
+    are the scenarios' (None without scenarios).
+  """
   import jax
 
   from mjx_grasp.agents import evaluate as eval_lib
@@ -81,30 +90,41 @@ def evaluate_run(run_dir: str, scenario_dir: str, trials: int, max_actions: int 
   from mjx_grasp.push_grasp import scenarios as scen_lib
   from networks.q_maps import make_q_network
 
+  env_cfg: env_lib.EnvConfig = train_cfg.env
+  slots = None
+  if scenarios is not None:
+    size = env_cfg.scene.workspace_size
+    for s in scenarios:
+      if abs(s.workspace_size - size) > 1e-9:
+        raise ValueError(
+            f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
+            f"was trained on {size} m; use scenarios of the run's workspace")
+    pool = scen_lib.pool_for_scenarios(scenarios)
+    env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
+                                  num_objects=min(env_cfg.num_objects, len(pool)))
+    slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
+  env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, max_actions=max(env_cfg.max_actions, max_actions)))
+  if network_apply is None:
+    network_apply = make_q_network(train_cfg.network, env.heightmap_size).apply
+  ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(train_cfg.grasping_only))
+  evaluate = jax.jit(eval_lib.make_scenario_evaluator(env, network_apply, ecfg), static_argnums=(7,))
+  return evaluate, slots, ecfg
+
+
+def evaluate_run(run_dir: str, scenario_dir: str, trials: int, max_actions: int = 20,
+                 seed: int = 0, step: int | None = None, log=print) -> dict:
+  """Evaluates a run folder on a scenario folder; returns the result dict."""
+  import jax
+
+  from mjx_grasp.agents import evaluate as eval_lib
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+
   if trials < 1:
     raise ValueError(f"--trials must be >= 1, got {trials}")
   cfg = load_run_config(run_dir)
   scenarios = scen_lib.load_scenarios(scenario_dir)
-  env_cfg: env_lib.EnvConfig = cfg.train.env
-  size = env_cfg.scene.workspace_size
-  for s in scenarios:
-    if abs(s.workspace_size - size) > 1e-9:
-      raise ValueError(
-          f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
-          f"was trained on {size} m; use scenarios of the run's workspace")
-  pool = scen_lib.pool_for_scenarios(scenarios)
-  env_cfg = dataclasses.replace(
-      env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
-      num_objects=min(env_cfg.num_objects, len(pool)),
-      max_actions=max(env_cfg.max_actions, max_actions))
-  env = env_lib.PushGraspEnv(env_cfg)
-  network = make_q_network(cfg.train.network, env.heightmap_size)
+  evaluate, slots, ecfg = scenario_evaluator(cfg.train, scenarios, max_actions)
   variables, iteration = load_policy(run_dir, step)
-  ecfg = eval_lib.EvalConfig(max_actions=max_actions,
-                             grasping_only=bool(cfg.train.grasping_only))
-  slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
-  evaluate = jax.jit(eval_lib.make_scenario_evaluator(env, network.apply, ecfg),
-                     static_argnums=(7,))
   log(f"[evaluate] {len(scenarios)} scenarios x {trials} trials, up to {max_actions} "
       f"actions, checkpoint iteration {iteration}")
   t0 = time.time()

@@ -34,6 +34,7 @@ import numpy as np
 
 from experiments import configs as configs_lib
 from experiments.common import device_info, enable_compilation_cache, train_runs, write_json_atomic
+from experiments.evaluate import scenario_evaluator
 
 # Method -> (base config name, what it is). The paper's Table 2 compares the
 # first four; Table 4 ablates attention and the dense reward.
@@ -100,8 +101,6 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
 
   from mjx_grasp.agents import dqn
   from mjx_grasp.agents import evaluate as eval_lib
-  from mjx_grasp.push_grasp import env as env_lib
-  from mjx_grasp.push_grasp import scenarios as scen_lib
 
   trainer = dqn.make_train(cfg.train)
   hp = configs_lib.make_hparams(cfg, trainer.env)
@@ -114,22 +113,16 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
   log(f"[reproduce] {method}: trained {seeds} seeds x {run_info['iterations']} iterations x "
       f"{cfg.train.num_scenes} scenes in {train_wall:.1f} s (incl. compile)")
 
-  ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(cfg.train.grasping_only))
   evaluation = {}
   for set_name, spec in scenario_sets.items():
-    if spec["kind"] == "files":
-      pool = scen_lib.pool_for_scenarios(spec["scenarios"])
-      slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in spec["scenarios"]])
+    files = spec["kind"] == "files"
+    evaluator, slots, ecfg = scenario_evaluator(cfg.train, spec["scenarios"] if files else None, max_actions,
+                                                trainer.network.apply)
+    if files:
       names = [s.name for s in spec["scenarios"]]
-      env_cfg = dataclasses.replace(cfg.train.env, scene=dataclasses.replace(cfg.train.env.scene, object_pool=pool),
-                                    num_objects=min(cfg.train.env.num_objects, len(pool)))
     else:
-      env_cfg = cfg.train.env
-      slots = _random_scenarios(env_cfg, spec["count"], spec["num_objects"], spec["seed"])
+      slots = _random_scenarios(cfg.train.env, spec["count"], spec["num_objects"], spec["seed"])
       names = [f"random_{i:02d}" for i in range(spec["count"])]
-    env_cfg = dataclasses.replace(env_cfg, max_actions=max(env_cfg.max_actions, max_actions))
-    env = env_lib.PushGraspEnv(env_cfg)
-    evaluator = jax.jit(eval_lib.make_scenario_evaluator(env, trainer.network.apply, ecfg), static_argnums=(7,))
     per_seed = []
     t1 = time.time()
     for s in range(seeds):

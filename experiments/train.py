@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, write_json_atomic
+from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, format_eta, write_json_atomic
 
 CHECKPOINTS = "checkpoints"
 METRICS = "metrics.jsonl"
