@@ -2,8 +2,9 @@
 
 The MJX world is exercised by the smoke test in test_train_cli.py; here the
 learner itself: finite updates, replay filling, auto-reset, vmapped seeds and a
-learning-rate sweep as one compiled call, sharding over 2 CPU devices, and the
-stop on a physics blow-up.
+learning-rate sweep sharing one compiled program, the chunked vmapped runner against
+the one-call ``jax.vmap(trainer.train)``, sharding over 2 CPU devices, and the stop
+on a physics blow-up.
 """
 
 from __future__ import annotations
