@@ -72,9 +72,10 @@ def format_eta(seconds: float) -> str:
 
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
                log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-  """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs.
+  """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs
+  (a single run uses the trainer's own unvmapped programs, which ``experiments.train`` compiles and caches).
 
-  The same programs as ``jax.jit(jax.vmap(trainer.train))`` split at the chunk boundary, so that the Python loop
+  The same computation as ``jax.jit(jax.vmap(trainer.train))`` split at the chunk boundary, so that the Python loop
   between chunks can print progress (iteration, actions/s, ETA, the runs' mean loss and success) and stop at a
   time limit with the chunks finished so far: a sweep or a reproduction of minutes no longer runs silent, and one
   that runs out of time still has a trained state to evaluate.

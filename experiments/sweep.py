@@ -4,8 +4,9 @@
 
 Every (seed, lr, gamma) combination is a run; all runs go through the
 trainer's init and chunk vmapped (``experiments.common.train_runs``), so they
-share one compile and one device program, with a progress line per chunk. Per-run metrics go to ``DIR/run_XXX/metrics.jsonl``; a table of
-the runs (last 10 % of training) to ``DIR/summary.md`` and ``DIR/summary.json``.
+share one compile and one device program, with a progress line per chunk.
+Per-run metrics go to ``DIR/run_XXX/metrics.jsonl``; a table of the runs
+(last 10 % of training) to ``DIR/summary.md`` and ``DIR/summary.json``.
 """
 
 from __future__ import annotations
