@@ -70,6 +70,18 @@ def format_eta(seconds: float) -> str:
   return f"{seconds // 3600:d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
+def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: float, metrics: dict) -> str:
+  """One chunk's progress: iteration, actions/s, ETA and the chunk's mean loss, epsilon and success rates."""
+  import numpy as np
+
+  mean = {k: float(np.mean(v)) for k, v in metrics.items()}
+  failures = int(np.sum(metrics.get("physics_failures", 0)))
+  return (f"[{label}] it {iteration}/{total}  {rate:.1f} actions/s  ETA {format_eta(eta_s)}  "
+          f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
+          f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
+          + (f"  physics failures {failures}" if failures else ""))
+
+
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
                log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
   """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs
@@ -84,7 +96,12 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     trainer: a ``dqn.Trainer``.
     rngs: (runs, 2) keys; hparams: an ``HParams`` pytree whose leaves have a leading runs axis.
     label: the progress lines' prefix.
-    time_limit_s: stop after the first chunk that ends past this many seconds (None: run every chunk).
+    time_limit_s: stop after the first chunk that ends past this many seconds, counted from before init (so
+      compile included; init and one chunk always run). None: run every chunk. (``experiments.train`` counts its
+      limit from after init.)
+
+  Seeds: runs are vmapped, and the rbg parameter draw gives other bits under vmap, so seed s of a grid is not the
+  run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s; each is deterministic.
 
   Returns:
     (states, metrics, info): the vmapped runner states, numpy metrics of shape (runs, iterations done) per key,
@@ -101,42 +118,49 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
   per_chunk, total, scenes = cfg.iterations_per_chunk, cfg.num_iterations, cfg.num_scenes
   if runs == 1:
     # One run goes through the trainer's own jitted init and chunk, not vmapped ones: the same programs as
-    # ``experiments.train`` of that config, so the persistent compilation cache has them after a training run.
-    def unbatched(fn):
-      return lambda *args: jax.tree.map(lambda x: x[None], fn(*jax.tree.map(lambda x: x[0], args)))
-
-    init, chunk = unbatched(trainer.init), unbatched(trainer.run_chunk)
+    # ``experiments.train`` of that config, so the persistent compilation cache has them after a training run. The
+    # state stays unbatched in the loop (no per-chunk copies); the runs axis is added to what is returned.
+    one = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
+    rng_1, hparams_1 = one(rngs), one(hparams)
+    init = lambda: trainer.init(rng_1, hparams_1)  # noqa: E731
+    chunk = lambda s: trainer.run_chunk(s, hparams_1)  # noqa: E731
+    batched = lambda tree: jax.tree.map(lambda x: x[None], tree)  # noqa: E731
   else:
-    init, chunk = jax.jit(jax.vmap(trainer.init)), jax.jit(jax.vmap(trainer.run_chunk))
+    init_all = jax.jit(jax.vmap(trainer.init))
+    # The old state is dead once the chunk has run: donating it keeps one copy of the runs' replay on the device.
+    chunk_all = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0)
+    init = lambda: init_all(rngs, hparams)  # noqa: E731
+    chunk = lambda s: chunk_all(s, hparams)  # noqa: E731
+    batched = lambda tree: tree  # noqa: E731
   t0 = time.time()
-  states = jax.block_until_ready(init(rngs, hparams))
+  states = jax.block_until_ready(init())
   init_s = time.time() - t0
   log(f"[{label}] {runs} runs x {scenes} scenes: init in {init_s:.1f} s (incl. compile)")
   t_start, done, first_chunk_s, parts = time.time(), 0, None, []
   while done < total:
     tc = time.time()
-    states, metrics = chunk(states, hparams)
-    metrics = jax.device_get(metrics)  # (runs, per_chunk) per key
+    states, metrics = chunk(states)
+    metrics = batched(jax.device_get(metrics))  # (runs, per_chunk) per key
     dt = time.time() - tc
     first_chunk_s = dt if first_chunk_s is None else first_chunk_s
     done += per_chunk
     parts.append(metrics)
     rate = runs * per_chunk * scenes / max(dt, 1e-9)  # the first chunk's includes its compile
-    mean = {k: float(np.mean(v)) for k, v in metrics.items()}
-    log(f"[{label}] it {done}/{total}  {rate:.1f} actions/s  ETA {format_eta((total - done) * dt / per_chunk)}  "
-        f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
-        f"target {mean['target_success']:.2f}  (means over {runs} runs)")
+    log(progress_line(label, done, total, rate, (total - done) * dt / per_chunk, metrics)
+        + (f"  (means over {runs} runs)" if runs > 1 else ""))
     if time_limit_s is not None and time.time() - t0 >= time_limit_s and done < total:
-      log(f"[{label}] time limit of {time_limit_s:.0f} s reached at iteration {done}/{total}: stopping here")
+      log(f"[{label}] time limit of {time_limit_s:g} s reached at iteration {done}/{total}: stopping here")
       break
+  states = batched(states)
   wall = time.time() - t_start
   metrics = {k: np.concatenate([m[k] for m in parts], axis=1) for k in parts[0]}
   failed = np.asarray(jax.device_get(states.failure.failed)).reshape(runs)
   reasons = np.asarray(jax.device_get(states.failure.reason)).reshape(runs)
   failures = {int(i): FAILURE_REASONS.get(int(reasons[i]), "unknown") for i in np.flatnonzero(failed)}
-  if failures:  # the whole-run call never stops early, so say which runs saw one and what
-    log(f"[{label}] warning: failures recorded in runs {failures} (run a failing setting on its own with "
-        "experiments.train to stop at it with the scene saved)")
+  if failures:  # side-by-side runs never stop early, so say which runs saw one and what
+    log(f"[{label}] warning: first failure of runs {failures}: a physics blow-up was undone and not learned from "
+        "(train.stop_on_physics_failure=False); after a non-finite loss a run's parameters are lost. "
+        "experiments.train of one setting stops at the failure with the scene saved")
   steady = (done - per_chunk) * scenes * runs
   info = {
       "iterations": done, "iterations_planned": total, "stopped_early": done < total, "wall_s": wall,

@@ -71,6 +71,16 @@ def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:
   return variables, int(meta.get("step", meta.get("iteration", -1)))
 
 
+def check_workspace(train_cfg: Any, scenarios: list) -> None:
+  """Raises ValueError naming the first scenario laid out for another workspace than the run's."""
+  size = train_cfg.env.scene.workspace_size
+  for s in scenarios:
+    if abs(s.workspace_size - size) > 1e-9:
+      raise ValueError(
+          f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
+          f"was trained on {size} m; use scenarios of the run's workspace")
+
+
 def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int, network_apply: Any = None):
   """The jitted greedy evaluator of a policy trained with ``train_cfg``.
 
@@ -93,12 +103,7 @@ def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int,
   env_cfg: env_lib.EnvConfig = train_cfg.env
   slots = None
   if scenarios is not None:
-    size = env_cfg.scene.workspace_size
-    for s in scenarios:
-      if abs(s.workspace_size - size) > 1e-9:
-        raise ValueError(
-            f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
-            f"was trained on {size} m; use scenarios of the run's workspace")
+    check_workspace(train_cfg, scenarios)
     pool = scen_lib.pool_for_scenarios(scenarios)
     env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
                                   num_objects=min(env_cfg.num_objects, len(pool)))

@@ -26,7 +26,8 @@
 #                      vmapped per method, REPRO_ITERS iterations (100) x PAPER_SCENES scenes, pool POOL, train-paper's
 #                      overrides (REPRO_SET adds more), evaluated on the hard scenarios (EVAL_ONLY_POOL as eval-paper);
 #                      REPRO_TIME bounds each method's training (s, compile included; it is then evaluated as
-#                      trained); REPRO_PRESET=smoke checks the stage on a CPU
+#                      trained); REPRO_PRESET=smoke checks the stage on a CPU (with PAPER_SCENES=2, PAPER_REPLAY=64,
+#                      PAPER_PHASE2=2, PAPER_CHUNK=2 and REPRO_ITERS=4: train-paper's overrides still apply)
 #   save-cache         pack the persistent compilation cache into $OUT/jax_cache.tgz.NN, 15 MiB pieces (the device
 #                      returns files of 16 MiB at most); unpacked here with
 #                        mkdir -p .jax_cache && cat <files_at>/jax_cache.tgz.* | tar xz -C .jax_cache
@@ -42,7 +43,7 @@
 #                      six default 4,920-update trainings take ~30 min: run it with CATCH_SET="num_iterations=1640
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
-# The trainer stages (bench-train, bench-compile, train-paper, eval-paper) compile with TRAIN_XLA_FLAGS added to
+# The trainer stages (bench-train, bench-compile, train-paper, eval-paper, reproduce-paper) compile with TRAIN_XLA_FLAGS added to
 # XLA_FLAGS, by default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200 was still timing
 # convolution kernels 4 minutes into the paper-size compile. They share the flags, so train-paper and eval-paper find
 # bench-train's programs in the compilation cache (the flags are part of its key).
@@ -162,7 +163,7 @@ for s in "$@"; do
       stage eval-paper ${EVAL_S:-150} "${trainer[@]}" $PY -m experiments.evaluate --checkpoint "$WORK/paper" \
         --scenarios "$scen" --trials 20 --out "$WORK/eval_paper_hard.json" ;;
     reproduce-paper)
-      # The paper's tables at REPRO_ITERS x PAPER_SCENES (pool POOL), one vmapped call of REPRO_SEEDS seeds per method,
+      # The paper's tables at REPRO_ITERS x PAPER_SCENES (pool POOL), REPRO_SEEDS seeds vmapped side by side per method,
       # evaluated on the hard scenarios only (EVAL_ONLY_POOL=1: those made of POOL's shapes). Methods run one after
       # another and results.json is rewritten after each, so a stage that runs out of time keeps the finished ones.
       rm -rf "$WORK/repro_scenarios" && mkdir -p "$WORK/repro_scenarios"

@@ -1,9 +1,12 @@
 """Reproduce the paper's evaluation: baselines, ablations, tables and figures.
 
-``python -m experiments.reproduce --out DIR [--preset paper|cpu|smoke] [--methods ...] [--seeds 3] [--trials 20]``
+``python -m experiments.reproduce --out DIR [--preset paper|cpu|smoke] [--methods ...] [--seeds 3] [--trials 20]
+[--time-limit-s S]``
 
-For every method (a named trainer config, see ``METHODS``) all seeds train in
-ONE vmapped, compiled call; the trained parameters of every seed are then
+For every method (a named trainer config, see ``METHODS``) all seeds train side
+by side, vmapped (``experiments.common.train_runs``: one compiled program for
+init and one for a chunk, a progress line per chunk, an optional time limit per
+method); the trained parameters of every seed are then
 evaluated greedily on each scenario set (hard, easy, and random generator
 scenes) in one jitted batch per seed. Writes into DIR:
 
@@ -34,7 +37,7 @@ import numpy as np
 
 from experiments import configs as configs_lib
 from experiments.common import device_info, enable_compilation_cache, train_runs, write_json_atomic
-from experiments.evaluate import scenario_evaluator
+from experiments.evaluate import check_workspace, scenario_evaluator
 
 # Method -> (base config name, what it is). The paper's Table 2 compares the
 # first four; Table 4 ablates attention and the dense reward.
@@ -213,13 +216,14 @@ def write_tables(results: dict, path: str) -> str:
             "Target grasps = successful target grasps summed over all training actions of all scenes; "
             "iteration to 80 % = first iteration whose moving-average target success reaches 80 % of its final "
             "value (the paper's Table 5 is one of these two; its OCR does not say which).", "",
-            "| method | iterations trained | target grasps in training | iteration to 80 % | train wall time (s) |",
-            "|---|---|---|---|---|"]
+            "| method | iterations trained | target grasps in training | iteration to 80 % | train wall time (s) "
+            "| seeds with a failure |", "|---|---|---|---|---|---|"]
   for m, r in methods.items():
     t = r["training"]
     iterations = f"{t['iterations']} of {t['iterations_planned']}" if "iterations" in t else "-"
+    failures = ", ".join(f"{seed}: {why}" for seed, why in t.get("failures", {}).items()) or "none"
     lines.append(f"| {m} | {iterations} | {_mean_std(t['target_grasps_total'])} | "
-                 f"{_mean_std(t['iteration_to_80pct'])} | {t['train_wall_s']:.0f} |")
+                 f"{_mean_std(t['iteration_to_80pct'])} | {t['train_wall_s']:.0f} | {failures} |")
   lines += ["", "## Overall per scenario set", "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
             "|---|" + "---|" * len(results["scenario_sets"])]
   for m, r in methods.items():
@@ -266,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--trials", type=int, default=20)
   parser.add_argument("--max-actions", type=int, default=20)
   parser.add_argument("--time-limit-s", type=float, default=None,
-                      help="training budget per method (s, compile included); the method is evaluated as trained")
+                      help="training budget per method (s, compile included; init and one chunk always run); the method "
+                      "is evaluated as trained and the training table says how far it got")
   parser.add_argument("--random-scenes", type=int, default=8, help="random generator scenes (0: none)")
   parser.add_argument("--scenarios", default=os.path.join(os.path.dirname(__file__), "scenarios"))
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -286,6 +291,9 @@ def main(argv: list[str] | None = None) -> int:
       d = os.path.join(args.scenarios, name)
       if os.path.isdir(d):
         sets[name] = {"kind": "files", "scenarios": scen_lib.load_scenarios(d)}
+    for cfg in cfgs.values():  # before any method trains, not after
+      for spec in sets.values():
+        check_workspace(cfg.train, spec["scenarios"])
     if args.random_scenes:
       sets["random"] = {"kind": "random", "count": args.random_scenes, "seed": 4321,
                         "num_objects": next(iter(cfgs.values())).train.phases[-1][1]}

@@ -1,4 +1,4 @@
-"""Hyper-parameter sweep as ONE vmapped, compiled call.
+"""Hyper-parameter sweep: all runs vmapped side by side, sharing one compiled program.
 
 ``python -m experiments.sweep --config NAME --out DIR --seeds N --lr a b ... [--gamma g ...] [--set k=v ...]``
 

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, format_eta, write_json_atomic
+from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, progress_line, write_json_atomic
 
 CHECKPOINTS = "checkpoints"
 METRICS = "metrics.jsonl"
@@ -147,14 +147,7 @@ def run(
       # Rate of this chunk (the first one includes the compile, so it reads low).
       rate = n * scenes / max(dt, 1e-9)
       eta = (total - iteration) * scenes / max(rate, 1e-9)
-      mean = {k: float(np.mean(v)) for k, v in metrics.items()}
-      log(
-          f"[train] it {iteration}/{total}  {rate:.1f} actions/s  ETA {format_eta(eta)}  "
-          f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
-          f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
-          + (f"  physics failures {int(np.sum(metrics['physics_failures']))}"
-             if np.sum(metrics.get("physics_failures", 0)) else "")
-      )
+      log(progress_line("train", iteration, total, rate, eta, metrics))
       out_of_time = time_limit_s is not None and time.time() - t_start >= time_limit_s and iteration < total
       if iteration % cfg.checkpoint_every == 0 or iteration == total or out_of_time:
         ckpt.save_checkpoint(ckpt_dir, iteration, state,

@@ -93,7 +93,7 @@ def test_grasping_only_never_pushes(toy):
   np.testing.assert_array_equal(np.asarray(state.action.primitive), 1)  # greedy choice at init: grasp map only
 
 
-def test_vmapped_seeds_differ_and_lr_sweep_is_one_call(toy, tmp_path):
+def test_vmapped_seeds_differ_and_lr_sweep_shares_one_program(toy, tmp_path):
   cfg, env, _, _ = toy
   summary = sweep.sweep(cfg, str(tmp_path), seeds=2, lrs=[1e-4, 1e-2], env=env, log=lambda s: None)
   runs = summary["runs"]
@@ -126,7 +126,9 @@ def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(
 
   # One run takes the trainer's own (unvmapped) programs: the run `experiments.train` makes of that seed. (Not the
   # vmapped run of the same key: the rbg parameter draw gives other bits under vmap, as JAX documents.)
-  _, single, _ = common.train_runs(trainer, rngs[1:], jax.tree.map(lambda x: x[1:], hparams), log=lines.append)
+  single_states, single, _ = common.train_runs(trainer, rngs[1:], jax.tree.map(lambda x: x[1:], hparams),
+                                               log=lines.append)
+  assert single_states.iteration.shape == (1,) and single["loss"].shape == (1, cfg.train.num_iterations)
   state = trainer.init(rngs[1], hp)
   by_chunk = []
   for _ in range(cfg.train.num_chunks):

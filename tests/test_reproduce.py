@@ -6,6 +6,8 @@ a whole reproduction of even the smoke preset compiles for ~10 min on 2 CPU core
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -39,7 +41,7 @@ def _scenario_result(success, actions):
   return {"success_rate": success, "mean_actions": actions}
 
 
-def _fake_method(cfg, success_by_seed, iterations=4):
+def _fake_method(cfg, success_by_seed, iterations=4, failures=None):
   seeds = len(success_by_seed)
   hard = [{"overall": _scenario_result(np.mean(s), 2.0 + i),
            "scenarios": {f"hard_{j:02d}": _scenario_result(v, 1.0 + j) for j, v in enumerate(s)}}
@@ -48,7 +50,8 @@ def _fake_method(cfg, success_by_seed, iterations=4):
   return {"config": reproduce.configs_lib.to_dict(cfg), "description": "", "seeds": seeds,
           "training": {"train_wall_s": 12.0, "iterations": iterations, "iterations_planned": 2 * iterations,
                        "curves": {"target_success": [curve.tolist()] * seeds, "loss": [curve.tolist()] * seeds},
-                       "target_grasps_total": [3.0] * seeds, "iteration_to_80pct": [3] * seeds},
+                       "target_grasps_total": [3.0] * seeds, "iteration_to_80pct": [3] * seeds,
+                       "failures": failures or {}},
           "evaluation": {"hard": hard}}
 
 
@@ -57,7 +60,8 @@ def test_tables_and_figure_from_results(tmp_path):
              "device": {"name": "test CPU"}, "methods": {
                  "grasping_only": _fake_method(reproduce.method_config("grasping_only", "smoke", []),
                                                [[0.0, 0.2], [0.2, 0.2]]),
-                 "ours": _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0, 0.8], [0.6, 1.0]]),
+                 "ours": _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0, 0.8], [0.6, 1.0]],
+                                      failures={"1": "physics blow-up"}),
                  "ablation_neither": _fake_method(reproduce.method_config("ablation_neither", "smoke", []),
                                                   [[0.5, 0.5], [0.5, 0.5]])}}
   text = reproduce.write_tables(results, str(tmp_path / "tables.md"))
@@ -68,7 +72,9 @@ def test_tables_and_figure_from_results(tmp_path):
   overall = [line for line in text.splitlines() if line.startswith("| overall |")][0]
   assert overall == "| overall | 15.0 +- 5.0 | 85.0 +- 5.0 |"  # grasping-only then ours (Table 2's order)
   assert "| hard_01 | 20.0 +- 0.0 | 90.0 +- 10.0 |" in text
-  assert "| ours | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 |" in text  # the training table, how far it trained
+  # The training table says how far each method trained and which seeds saw a failure.
+  assert "| ours | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 | 1: physics blow-up |" in text
+  assert "| grasping_only | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 | none |" in text
   assert "test CPU" in text
   reproduce.plot_curves(results, str(tmp_path / "curves.png"))
   assert (tmp_path / "curves.png").stat().st_size > 1000
@@ -83,3 +89,13 @@ def test_bad_arguments_fail_before_anything_compiles(tmp_path, capsys, args, mes
   assert reproduce.main(["--out", str(tmp_path / "r"), "--preset", "smoke", *args]) == 2
   assert message in capsys.readouterr().err
   assert not (tmp_path / "r").exists()  # nothing written
+
+
+def test_scenarios_of_another_workspace_fail_before_training(tmp_path, capsys):
+  hard = tmp_path / "scenarios" / "hard"
+  hard.mkdir(parents=True)
+  cube = {"shape": "cube", "rgb": [1, 0, 0], "pos": [0, 0, 0.025], "euler": [0, 0, 0], "target": True}
+  (hard / "wide.json").write_text(json.dumps({"workspace": {"size": 0.6}, "objects": [cube]}))
+  assert reproduce.main(["--out", str(tmp_path / "r"), "--preset", "smoke", "--scenarios", str(tmp_path / "scenarios"),
+                         "--random-scenes", "0"]) == 2
+  assert "'wide' is for a 0.6 m workspace" in capsys.readouterr().err
