@@ -100,8 +100,10 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
       compile included; init and one chunk always run). None: run every chunk. (``experiments.train`` counts its
       limit from after init.)
 
-  Seeds: runs are vmapped, and the rbg parameter draw gives other bits under vmap, so seed s of a grid is not the
-  run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s; each is deterministic.
+  Seeds: the vmapped programs are other programs than the unvmapped ones, and seed s of a grid is not bit for bit
+  the run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s (on the toy world of
+  tests/test_dqn.py the initial parameters agree exactly and a grasp outcome differs by the second iteration);
+  each is deterministic.
 
   Returns:
     (states, metrics, info): the vmapped runner states, numpy metrics of shape (runs, iterations done) per key,

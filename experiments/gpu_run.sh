@@ -43,10 +43,10 @@
 #                      six default 4,920-update trainings take ~30 min: run it with CATCH_SET="num_iterations=1640
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
-# The trainer stages (bench-train, bench-compile, train-paper, eval-paper, reproduce-paper) compile with TRAIN_XLA_FLAGS added to
-# XLA_FLAGS, by default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200 was still timing
-# convolution kernels 4 minutes into the paper-size compile. They share the flags, so train-paper and eval-paper find
-# bench-train's programs in the compilation cache (the flags are part of its key).
+# The trainer stages (bench-train, bench-compile, train-paper, eval-paper, reproduce-paper) compile with
+# TRAIN_XLA_FLAGS added to XLA_FLAGS, by default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200
+# was still timing convolution kernels 4 minutes into the paper-size compile. They share the flags, so train-paper
+# and eval-paper find bench-train's programs in the compilation cache (the flags are part of its key).
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
 # checkpoints) is packed into $OUT/results.tgz after each stage. MuJoCo wheels are carried in .whl/ (the machine

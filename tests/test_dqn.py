@@ -124,8 +124,8 @@ def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(
   assert not info["stopped_early"] and info["iterations"] == cfg.train.num_iterations and not info["failures"]
   assert sum("actions/s" in line and "ETA" in line for line in lines) == cfg.train.num_chunks  # one per chunk
 
-  # One run takes the trainer's own (unvmapped) programs: the run `experiments.train` makes of that seed. (Not the
-  # vmapped run of the same key: the rbg parameter draw gives other bits under vmap, as JAX documents.)
+  # One run takes the trainer's own (unvmapped) programs: the run `experiments.train` makes of that seed. (Not bit
+  # for bit the vmapped run of the same key: the initial parameters agree, a grasp outcome differs by iteration 2.)
   single_states, single, _ = common.train_runs(trainer, rngs[1:], jax.tree.map(lambda x: x[1:], hparams),
                                                log=lines.append)
   assert single_states.iteration.shape == (1,) and single["loss"].shape == (1, cfg.train.num_iterations)
