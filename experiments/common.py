@@ -70,8 +70,12 @@ def format_eta(seconds: float) -> str:
   return f"{seconds // 3600:d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
-def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: float, metrics: dict) -> str:
-  """One chunk's progress: iteration, actions/s, ETA and the chunk's mean loss, epsilon and success rates."""
+def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: float, metrics: dict,
+                  includes_compile: bool = False) -> str:
+  """One chunk's progress: iteration, actions/s, ETA and the chunk's mean loss, epsilon and success rates.
+
+  ``includes_compile`` marks a process's first chunk, whose time (so rate and ETA) includes the chunk's compile.
+  """
   import numpy as np
 
   mean = {k: float(np.mean(v)) for k, v in metrics.items()}
@@ -79,7 +83,8 @@ def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: fl
   return (f"[{label}] it {iteration}/{total}  {rate:.1f} actions/s  ETA {format_eta(eta_s)}  "
           f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
           f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
-          + (f"  physics failures {failures}" if failures else ""))
+          + (f"  physics failures {failures}" if failures else "")
+          + ("  (rate and ETA include the compile)" if includes_compile else ""))
 
 
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
@@ -144,11 +149,12 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     states, metrics = chunk(states)
     metrics = batched(jax.device_get(metrics))  # (runs, per_chunk) per key
     dt = time.time() - tc
-    first_chunk_s = dt if first_chunk_s is None else first_chunk_s
+    first = first_chunk_s is None
+    first_chunk_s = dt if first else first_chunk_s
     done += per_chunk
     parts.append(metrics)
-    rate = runs * per_chunk * scenes / max(dt, 1e-9)  # the first chunk's includes its compile
-    log(progress_line(label, done, total, rate, (total - done) * dt / per_chunk, metrics)
+    rate = runs * per_chunk * scenes / max(dt, 1e-9)
+    log(progress_line(label, done, total, rate, (total - done) * dt / per_chunk, metrics, includes_compile=first)
         + (f"  (means over {runs} runs)" if runs > 1 else ""))
     if time_limit_s is not None and time.time() - t0 >= time_limit_s and done < total:
       log(f"[{label}] time limit of {time_limit_s:g} s reached at iteration {done}/{total}: stopping here")

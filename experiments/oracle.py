@@ -126,12 +126,12 @@ def main(argv=None) -> int:
                       help=f"subset of {objects.SHAPES}")
   parser.add_argument("--json", default=None, help="write results here")
   args = parser.parse_args(argv)
-  enable_compilation_cache()
   if args.trials < 1:
     parser.error("--trials must be >= 1")
   for s in args.shapes:
     if s not in objects.SHAPES:
       parser.error(f"unknown shape {s!r}; choose from {objects.SHAPES}")
+  enable_compilation_cache()  # after the argument checks: a typo should not touch the user's cache settings
   shapes = run_oracle(args.shapes, args.trials, args.seed)
   passed = all(r["grasp_success"] >= TARGET_SUCCESS
                for name, r in shapes.items() if name not in EXEMPT)

@@ -121,7 +121,8 @@ def run(
       metrics = jax.device_get(metrics)
       iteration = int(state.iteration)
       dt = time.time() - t0
-      if first_chunk_s is None:
+      first = first_chunk_s is None
+      if first:
         first_chunk_s = dt  # includes the compile
       n = cfg.train.iterations_per_chunk
       for i in range(n):
@@ -144,10 +145,9 @@ def run(
             f"training stopped: {reason} at iteration {int(failure.iteration)}, scene {int(failure.scene)} "
             f"(-1 = a replayed sample); the scene state and action are saved in {path}"
         )
-      # Rate of this chunk (the first one includes the compile, so it reads low).
       rate = n * scenes / max(dt, 1e-9)
       eta = (total - iteration) * scenes / max(rate, 1e-9)
-      log(progress_line("train", iteration, total, rate, eta, metrics))
+      log(progress_line("train", iteration, total, rate, eta, metrics, includes_compile=first))
       out_of_time = time_limit_s is not None and time.time() - t_start >= time_limit_s and iteration < total
       if iteration % cfg.checkpoint_every == 0 or iteration == total or out_of_time:
         ckpt.save_checkpoint(ckpt_dir, iteration, state,

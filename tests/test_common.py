@@ -41,3 +41,19 @@ def test_cache_folder_can_be_chosen_or_turned_off(tmp_path):
   assert _probe(tmp_path, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "jax_own")) == str(tmp_path / "jax_own")
   assert _probe(tmp_path, MJX_GRASP_COMPILATION_CACHE="off") == "None"
   assert not (tmp_path / "xdg").exists()  # off means nothing written anywhere
+
+
+def test_progress_line_names_the_run_state_and_marks_the_compiling_chunk():
+  import numpy as np
+
+  from experiments.common import format_eta, progress_line
+
+  metrics = {"loss": np.array([0.2, 0.4]), "epsilon": np.array([0.5, 0.5]), "grasp_success": np.array([0.0, 1.0]),
+             "target_success": np.array([0.0, 0.5]), "push_ratio": np.array([0.25, 0.25]),
+             "physics_failures": np.array([0, 1])}
+  line = progress_line("train", 20, 100, 12.5, 3725.0, metrics, includes_compile=True)
+  assert line.startswith("[train] it 20/100  12.5 actions/s  ETA 1:02:05  loss 0.3000")
+  assert "grasp 0.50  target 0.25  push/grasp 0.25/0.75  physics failures 1" in line
+  assert line.endswith("(rate and ETA include the compile)")
+  assert "compile" not in progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "physics_failures": np.zeros(2)})
+  assert format_eta(-5) == "0:00:00"
