@@ -128,6 +128,9 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
       names = [f"random_{i:02d}" for i in range(spec["count"])]
     per_seed = []
     t1 = time.time()
+    # The first seed's call compiles the evaluator for this set's world: minutes on a CPU, silent until it ends.
+    log(f"[reproduce] {method}: evaluating on {set_name}: {len(names)} scenarios x {trials} trials x up to "
+        f"{max_actions} actions, {seeds} seed(s); the first call compiles")
     for s in range(seeds):
       variables = {"params": jax.tree.map(lambda x: x[s], states.params),
                    **jax.tree.map(lambda x: x[s], states.net_state)}
