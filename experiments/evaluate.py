@@ -71,6 +71,23 @@ def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:
   return variables, int(meta.get("step", meta.get("iteration", -1)))
 
 
+def save_policy(run_dir: str, cfg: configs_lib.RunConfig, variables: dict, iteration: int,
+                metadata: dict | None = None) -> str:
+  """Writes a policy as a run folder that ``evaluate`` (and ``load_policy``) reads: ``config.json`` and a
+  checkpoint of the network variables alone (no optimiser, replay or scenes), atomically.
+
+  For policies trained outside ``experiments.train``, e.g. each method and seed of ``experiments.reproduce``.
+  Returns the checkpoint's path.
+  """
+  from mjx_grasp import checkpoint as ckpt
+
+  os.makedirs(run_dir, exist_ok=True)
+  write_json_atomic(os.path.join(run_dir, "config.json"), configs_lib.to_dict(cfg))
+  state = {"params": variables["params"], "net_state": {k: v for k, v in variables.items() if k != "params"}}
+  return ckpt.save_checkpoint(os.path.join(run_dir, CHECKPOINTS), int(iteration), state,
+                              {"config": cfg.name, "iteration": int(iteration), **(metadata or {})})
+
+
 def check_workspace(train_cfg: Any, scenarios: list) -> None:
   """Raises ValueError naming the first scenario laid out for another workspace than the run's."""
   size = train_cfg.env.scene.workspace_size
@@ -154,18 +171,24 @@ def evaluate_run(run_dir: str, scenario_dir: str, trials: int, max_actions: int 
   return out
 
 
+def ends_summary(r: dict) -> str:
+  """'target grasped 40 %, physics failure 10 %, ...': the reasons that ended trials, most frequent first."""
+  ends = sorted(((v, k) for k, v in r.get("ends", {}).items() if v > 0), reverse=True)
+  return ", ".join(f"{k} {100 * v:.0f} %" for v, k in ends) or "-"
+
+
 def markdown_table(result: dict) -> str:
   lines = [f"Checkpoint `{result['checkpoint']}` (config `{result['config']}`, iteration "
            f"{result['iteration']}), {result['device']['name']}, up to {result['max_actions']} actions.",
            "", "| scenario | trials | success % | mean actions (successes) | success <= 5 actions % "
-           "| grasp success % | pushes / trial |", "|---|---|---|---|---|---|---|"]
+           "| grasp success % | pushes / trial | how trials ended |", "|---|---|---|---|---|---|---|---|"]
 
   def row(name, r):
     fmt = lambda v, pct=False: "-" if v is None else (f"{100 * v:.1f}" if pct else f"{v:.2f}")  # noqa: E731
     within = next(v for k, v in r.items() if k.startswith("success_within_"))
     mean = fmt(r["mean_actions"]) + ("" if r["std_actions"] is None else f" +- {r['std_actions']:.2f}")
     return (f"| {name} | {r['trials']} | {fmt(r['success_rate'], True)} | {mean} | {fmt(within, True)} "
-            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} |")
+            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} | {ends_summary(r)} |")
 
   for name, r in result["scenarios"].items():
     lines.append(row(name, r))

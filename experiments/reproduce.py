@@ -16,7 +16,9 @@ scenes) in one jitted batch per seed. Writes into DIR:
   training table, and overall results per scenario set, as mean +- std over
   seeds, with what each column means;
 * ``training_curves.png``: the training curves of all methods (the paper's
-  Fig. 5).
+  Fig. 5);
+* ``policies/<method>/seed_<s>/``: each trained policy, saved before it is
+  evaluated, as a run folder for ``experiments.evaluate --checkpoint``.
 
 ``--preset`` scales every method down alike (``cpu``: the ``cpu`` config's
 small network, 64 x 64 heightmaps and few iterations; ``smoke``: a few
@@ -37,7 +39,7 @@ import numpy as np
 
 from experiments import configs as configs_lib
 from experiments.common import device_info, enable_compilation_cache, train_runs, write_json_atomic
-from experiments.evaluate import check_workspace, scenario_evaluator
+from experiments.evaluate import check_workspace, ends_summary, save_policy, scenario_evaluator
 
 # Method -> (base config name, what it is). The paper's Table 2 compares the
 # first four; Table 4 ablates attention and the dense reward.
@@ -93,11 +95,14 @@ def _random_scenarios(env_cfg: Any, count: int, num_objects: int, seed: int):
 
 
 def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_sets: dict,
-               trials: int, max_actions: int, time_limit_s: float | None = None, log=print) -> dict:
+               trials: int, max_actions: int, time_limit_s: float | None = None, policy_dir: str | None = None,
+               log=print) -> dict:
   """Trains ``seeds`` seeds of one method side by side (vmapped) and evaluates each.
 
   ``time_limit_s`` bounds the training (compile included): it stops after the chunk that passes it, and the
-  method is evaluated as trained so far (``training.iterations`` says how far).
+  method is evaluated as trained so far (``training.iterations`` says how far). Given ``policy_dir``, each seed's
+  trained policy is saved there as ``seed_<s>/``, before any evaluation, in the run-folder form that
+  ``experiments.evaluate --checkpoint`` reads.
   """
   import jax
   import jax.numpy as jnp
@@ -116,6 +121,15 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
   log(f"[reproduce] {method}: trained {seeds} seeds x {run_info['iterations']} iterations x "
       f"{cfg.train.num_scenes} scenes in {train_wall:.1f} s (incl. compile)")
 
+  policy = lambda s: {"params": jax.tree.map(lambda x: x[s], states.params),  # noqa: E731
+                      **jax.tree.map(lambda x: x[s], states.net_state)}
+  if policy_dir is not None:  # hours of training should outlive a failed evaluation
+    for s in range(seeds):
+      # The config as trained; which of the vmapped seeds this is goes in the checkpoint's metadata.
+      save_policy(os.path.join(policy_dir, f"seed_{s}"), cfg, policy(s), run_info["iterations"],
+                  {"method": method, "seed_index": s, "prng_key_seed": cfg.seed + s})
+    log(f"[reproduce] {method}: trained policies saved in {policy_dir}/seed_*")
+
   evaluation = {}
   for set_name, spec in scenario_sets.items():
     files = spec["kind"] == "files"
@@ -132,9 +146,7 @@ def run_method(method: str, cfg: configs_lib.RunConfig, seeds: int, scenario_set
     log(f"[reproduce] {method}: evaluating on {set_name}: {len(names)} scenarios x {trials} trials x up to "
         f"{max_actions} actions, {seeds} seed(s); the first call compiles")
     for s in range(seeds):
-      variables = {"params": jax.tree.map(lambda x: x[s], states.params),
-                   **jax.tree.map(lambda x: x[s], states.net_state)}
-      res = jax.device_get(evaluator(variables, jax.random.PRNGKey(1000 + s), *slots, trials))
+      res = jax.device_get(evaluator(policy(s), jax.random.PRNGKey(1000 + s), *slots, trials))
       per_seed.append({
           "overall": eval_lib.summarise(res, ecfg),
           "scenarios": {n: eval_lib.summarise({k: v[i] for k, v in res.items()}, ecfg) for i, n in enumerate(names)},
@@ -233,6 +245,18 @@ def write_tables(results: dict, path: str) -> str:
     cells = [_mean_std([s["overall"]["success_rate"] for s in r["evaluation"][k]], True)
              for k in results["scenario_sets"]]
     lines.append(f"| {m} | " + " | ".join(cells) + " |")
+  lines += ["", "## How trials ended (all seeds, each set's overall)", "",
+            "Why each trial stopped: the target grasped, the evaluation's action limit, or one of the world's own "
+            "episode ends (physics failure, target out of the workspace, workspace empty, no change, episode limit).",
+            "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
+            "|---|" + "---|" * len(results["scenario_sets"])]
+  for m, r in methods.items():
+    cells = []
+    for k in results["scenario_sets"]:
+      per_seed = [s["overall"].get("ends", {}) for s in r["evaluation"][k]]
+      cells.append(ends_summary({"ends": {name: float(np.mean([e.get(name, 0.0) for e in per_seed]))
+                                          for name in set().union(*per_seed)}}))
+    lines.append(f"| {m} | " + " | ".join(cells) + " |")
   text = "\n".join(lines) + "\n"
   with open(path, "w") as f:
     f.write(text)
@@ -308,7 +332,8 @@ def main(argv: list[str] | None = None) -> int:
   os.makedirs(args.out, exist_ok=True)
   t0 = time.time()
   for m, cfg in cfgs.items():
-    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions, args.time_limit_s)
+    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions, args.time_limit_s,
+                                       policy_dir=os.path.join(args.out, "policies", m))
     results["wall_s"] = time.time() - t0
     write_json_atomic(os.path.join(args.out, "results.json"), results)  # partial results survive a kill
   print(write_tables(results, os.path.join(args.out, "tables.md")))

@@ -11,6 +11,7 @@ import pytest
 
 from experiments import configs, train
 from experiments import evaluate as evaluate_cli
+from mjx_grasp.agents.evaluate import END_REASONS
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "data", "scenarios")
 
@@ -63,8 +64,48 @@ def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
     assert r["trials"] == 2
     assert r["physics_ok"]
     assert 1.0 <= r["actions_per_trial"] <= 2.0  # every trial ran at least one action
+    assert set(r["ends"]) == set(END_REASONS) and abs(sum(r["ends"].values()) - 1.0) < 1e-6
+    assert r["ends"]["target grasped"] == r["success_rate"]
   assert result["device"]["platform"] == "cpu"
   assert (tmp_path / "eval.md").exists() and (tmp_path / "eval.png").exists()
+
+
+def test_saved_policy_is_a_run_folder_that_evaluate_reads(smoke_run, tmp_path):
+  """``save_policy`` (used by ``experiments.reproduce``) writes the network variables alone, readable as a run."""
+  import jax
+
+  cfg, out, _, _ = smoke_run
+  variables, iteration = evaluate_cli.load_policy(str(out))
+  saved = tmp_path / "policy"
+  evaluate_cli.save_policy(str(saved), cfg, variables, iteration, {"method": "smoke"})
+  assert evaluate_cli.load_run_config(str(saved)) == cfg
+  again, again_iteration = evaluate_cli.load_policy(str(saved))
+  assert again_iteration == iteration == cfg.train.num_iterations
+  assert jax.tree.structure(again) == jax.tree.structure(variables)
+  for a, b in zip(jax.tree.leaves(again), jax.tree.leaves(variables)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_end_reason_names_why_each_episode_ended():
+  from types import SimpleNamespace
+
+  import jax.numpy as jnp
+
+  from mjx_grasp.agents.evaluate import END_REASONS, end_reason
+
+  # Seven scenes of 2 slots, target slot 0: running, grasped (and its slot gone), blown up, target pushed out,
+  # workspace empty (target gone too: the earlier reason wins), no change, the world's episode limit.
+  state = SimpleNamespace(
+      done=jnp.array([False, True, True, True, True, True, True]),
+      active=jnp.array([[1, 1], [0, 1], [1, 1], [0, 1], [0, 0], [1, 1], [1, 1]], bool),
+      target_slot=jnp.zeros(7, jnp.int32),
+      no_change_count=jnp.array([9, 0, 0, 0, 0, 10, 0]),
+      num_actions=jnp.array([29, 1, 1, 1, 1, 10, 30]),
+      info={"target_grasped": jnp.array([0, 1, 0, 0, 0, 0, 0], jnp.float32),
+            "physics_ok": jnp.array([True, True, False, True, True, True, True])})
+  names = [END_REASONS[int(i)] for i in end_reason(state, max_no_change=10, max_actions=30)]
+  assert names == ["action limit", "target grasped", "physics failure", "target left the workspace",
+                   "target left the workspace", "no change", "world's episode limit"]
 
 
 def test_evaluate_fails_clearly_without_a_run(tmp_path, capsys):

@@ -38,7 +38,8 @@ def test_method_configs_keep_their_method_at_the_preset_scale():
 
 
 def _scenario_result(success, actions):
-  return {"success_rate": success, "mean_actions": actions}
+  return {"success_rate": success, "mean_actions": actions,
+          "ends": {"target grasped": success, "action limit": 1.0 - success, "physics failure": 0.0}}
 
 
 def _fake_method(cfg, success_by_seed, iterations=4, failures=None):
@@ -75,6 +76,8 @@ def test_tables_and_figure_from_results(tmp_path):
   # The training table says how far each method trained and which seeds saw a failure.
   assert "| ours | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 | 1: physics blow-up |" in text
   assert "| grasping_only | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 | none |" in text
+  # How trials ended: each reason's mean share over seeds, most frequent first, zero shares left out.
+  assert "| ours | target grasped 85 %, action limit 15 % |" in text
   assert "test CPU" in text
   reproduce.plot_curves(results, str(tmp_path / "curves.png"))
   assert (tmp_path / "curves.png").stat().st_size > 1000

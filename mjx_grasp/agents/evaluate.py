@@ -49,6 +49,25 @@ class EvalConfig:
       raise ValueError("position_jitter and yaw_jitter must be >= 0")
 
 
+# Why a trial ended (``end_reason``), first match in this order. "action limit" = still running after the
+# evaluation's ``max_actions``; the others are the world's own episode ends.
+END_REASONS = ("action limit", "target grasped", "physics failure", "target left the workspace", "workspace empty",
+               "no change", "world's episode limit")
+
+
+def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
+  """Index into ``END_REASONS`` of why each of a batch of world states' episode is done (0 where it is not)."""
+  info = state.info
+  target_active = jnp.take_along_axis(state.active, state.target_slot[:, None].astype(jnp.int32), axis=1)[:, 0]
+  conditions = (info["target_grasped"] > 0.5, ~info["physics_ok"].astype(bool), ~target_active,
+                ~jnp.any(state.active, axis=1), state.no_change_count >= max_no_change,
+                state.num_actions >= max_actions)
+  reason = jnp.zeros(state.done.shape, jnp.int32)
+  for code in range(len(conditions), 0, -1):  # the first condition that holds wins
+    reason = jnp.where(conditions[code - 1], code, reason)
+  return jnp.where(state.done, reason, 0)
+
+
 def greedy_actions(q_push: jax.Array, q_grasp: jax.Array, grasping_only: bool,
                    action_cls: Any):
   """argmax over (primitive, rotation, pixel) of (B, R, H, W) Q maps."""
@@ -102,7 +121,8 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     it with ``trials`` static) returning a dict of (S, trials) arrays:
     ``success``, ``num_actions`` (actions taken), ``success_action`` (the
     action that grasped the target, 0 if none), ``grasps``,
-    ``grasp_successes``, ``pushes``, ``physics_ok``.
+    ``grasp_successes``, ``pushes``, ``physics_ok``, ``end_reason`` (an index
+    into ``END_REASONS``).
   """
   action_cls = env.Action
 
@@ -118,10 +138,11 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     state = jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
     b = s * trials
     zeros_f = jnp.zeros((b,), jnp.float32)
+    ends = lambda st: end_reason(st, env.config.max_no_change, env.config.max_actions)  # noqa: E731
     carry0 = dict(state=state, finished=state.done, success=zeros_f,
                   num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
                   grasp_successes=zeros_f, pushes=zeros_f,
-                  physics_ok=jnp.ones((b,), bool))
+                  physics_ok=jnp.ones((b,), bool), end_reason=ends(state))
 
     def body(carry, t):
       state = carry["state"]
@@ -150,12 +171,13 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
           + livef * info["grasp"] * info["grasp_success"],
           pushes=carry["pushes"] + livef * info["push"],
           physics_ok=carry["physics_ok"] & (~live | info["physics_ok"]),
+          end_reason=jnp.where(live, ends(stepped), carry["end_reason"]),
       )
       return out, None
 
     final, _ = jax.lax.scan(body, carry0, jnp.arange(cfg.max_actions))
     keys_out = ("success", "num_actions", "success_action", "grasps",
-                "grasp_successes", "pushes", "physics_ok")
+                "grasp_successes", "pushes", "physics_ok", "end_reason")
     return {k: final[k].reshape(s, trials) for k in keys_out}
 
   return evaluate
@@ -182,6 +204,9 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
       "pushes_per_trial": float(pushes.mean()) if n else 0.0,
       "actions_per_trial": float(np.asarray(results["num_actions"]).mean()),
       "physics_ok": bool(np.asarray(results["physics_ok"]).all()),
+      # Fraction of trials that ended for each reason (``END_REASONS``); they sum to 1.
+      "ends": {name: float((np.asarray(results["end_reason"]).ravel() == code).mean()) if n else 0.0
+               for code, name in enumerate(END_REASONS)},
   }
 
 
