@@ -2,7 +2,8 @@
 
 ``python -m experiments.evaluate --checkpoint RUN_DIR --scenarios DIR --trials N --out FILE.json [--max-actions M]``
 
-RUN_DIR is a training run folder (``experiments.train --out``): its
+RUN_DIR is a run folder (``experiments.train --out``, or a
+``policies/<method>/seed_<s>`` of ``experiments.reproduce``): its
 ``config.json`` rebuilds the world and the networks, its newest checkpoint gives
 the parameters. DIR holds native ``*.json`` scenes and/or VPG / GIT ``*.txt``
 test cases. Every trial of every scenario runs in one jitted batch with a
@@ -53,8 +54,8 @@ def load_run_config(run_dir: str) -> configs_lib.RunConfig:
   path = os.path.join(run_dir, "config.json")
   if not os.path.exists(path):
     raise FileNotFoundError(
-        f"{path} not found: --checkpoint must be a training run folder "
-        "(the --out of experiments.train), which holds config.json and checkpoints/")
+        f"{path} not found: --checkpoint must be a run folder holding config.json and checkpoints/ "
+        "(the --out of experiments.train, or a policies/<method>/seed_<s> of experiments.reproduce)")
   with open(path) as f:
     data = json.load(f)
   name = data.get("name", "custom")
@@ -74,13 +75,17 @@ def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:
 def save_policy(run_dir: str, cfg: configs_lib.RunConfig, variables: dict, iteration: int,
                 metadata: dict | None = None) -> str:
   """Writes a policy as a run folder that ``evaluate`` (and ``load_policy``) reads: ``config.json`` and a
-  checkpoint of the network variables alone (no optimiser, replay or scenes), atomically.
+  checkpoint of the network variables alone (no optimiser, replay or scenes), each file written atomically.
 
   For policies trained outside ``experiments.train``, e.g. each method and seed of ``experiments.reproduce``.
-  Returns the checkpoint's path.
+  The folder holds this one policy: an older one's checkpoints there are removed first (``load_policy`` takes the
+  newest step, which could otherwise be the old policy's, under the new config). Returns the checkpoint's path.
   """
+  import shutil
+
   from mjx_grasp import checkpoint as ckpt
 
+  shutil.rmtree(os.path.join(run_dir, CHECKPOINTS), ignore_errors=True)
   os.makedirs(run_dir, exist_ok=True)
   write_json_atomic(os.path.join(run_dir, "config.json"), configs_lib.to_dict(cfg))
   state = {"params": variables["params"], "net_state": {k: v for k, v in variables.items() if k != "params"}}

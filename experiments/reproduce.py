@@ -13,8 +13,8 @@ scenes) in one jitted batch per seed. Writes into DIR:
 * ``results.json``: every number below, per method and seed, with the device;
 * ``tables.md``: the paper's Table 2 (target-grasp success per hard scenario),
   Table 3 (mean actions per hard scenario), Table 4 (ablation), a Table 5-like
-  training table, and overall results per scenario set, as mean +- std over
-  seeds, with what each column means;
+  training table, overall results per scenario set and how the trials ended,
+  as mean +- std over seeds, with what each column means;
 * ``training_curves.png``: the training curves of all methods (the paper's
   Fig. 5);
 * ``policies/<method>/seed_<s>/``: each trained policy, saved before it is
@@ -247,7 +247,7 @@ def write_tables(results: dict, path: str) -> str:
     lines.append(f"| {m} | " + " | ".join(cells) + " |")
   lines += ["", "## How trials ended (all seeds, each set's overall)", "",
             "Why each trial stopped: the target grasped, the evaluation's action limit, or one of the world's own "
-            "episode ends (physics failure, target out of the workspace, workspace empty, no change, episode limit).",
+            "episode ends (physics failure, target left the workspace, no change, episode limit).",
             "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
             "|---|" + "---|" * len(results["scenario_sets"])]
   for m, r in methods.items():

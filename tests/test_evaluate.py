@@ -94,7 +94,7 @@ def test_end_reason_names_why_each_episode_ended():
   from mjx_grasp.agents.evaluate import END_REASONS, end_reason
 
   # Seven scenes of 2 slots, target slot 0: running, grasped (and its slot gone), blown up, target pushed out,
-  # workspace empty (target gone too: the earlier reason wins), no change, the world's episode limit.
+  # workspace empty (the target gone too), no change, the world's episode limit.
   state = SimpleNamespace(
       done=jnp.array([False, True, True, True, True, True, True]),
       active=jnp.array([[1, 1], [0, 1], [1, 1], [0, 1], [0, 0], [1, 1], [1, 1]], bool),

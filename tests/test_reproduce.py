@@ -102,3 +102,19 @@ def test_scenarios_of_another_workspace_fail_before_training(tmp_path, capsys):
   assert reproduce.main(["--out", str(tmp_path / "r"), "--preset", "smoke", "--scenarios", str(tmp_path / "scenarios"),
                          "--random-scenes", "0"]) == 2
   assert "'wide' is for a 0.6 m workspace" in capsys.readouterr().err
+
+
+def test_saved_policy_of_a_method_at_a_preset_reads_back_as_its_run(tmp_path):
+  """A method's config is saved under its method name ("ours"); reading it back must not fall back to that
+  name's paper-scale template."""
+  from experiments import evaluate
+
+  cfg = reproduce.method_config("ours", "smoke", [])
+  variables = {"params": {"conv": {"kernel": np.arange(6.0).reshape(2, 3)}}}
+  run = tmp_path / "policies" / "ours" / "seed_0"
+  evaluate.save_policy(str(run), cfg, {"params": {"conv": {"kernel": np.zeros((2, 3))}}}, 8)  # an older policy
+  evaluate.save_policy(str(run), cfg, variables, 4, {"method": "ours", "seed_index": 0})
+  assert evaluate.load_run_config(str(run)) == cfg
+  loaded, iteration = evaluate.load_policy(str(run))
+  assert iteration == 4  # the older policy's higher step is gone, not loaded
+  np.testing.assert_array_equal(np.asarray(loaded["params"]["conv"]["kernel"]), variables["params"]["conv"]["kernel"])

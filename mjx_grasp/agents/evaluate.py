@@ -3,8 +3,9 @@
 Every trial of every scenario runs side by side: the scenes are stacked into
 one batch of ``S * T`` (scenarios x trials), the policy acts greedily (no
 exploration) for up to ``max_actions`` actions, and a trial freezes once its
-episode ends (target grasped, target lost, workspace empty, or the world's own
-limits). Each trial gets its own physics randomness: the scenario's object
+episode ends (target grasped, physics failure, target out of the workspace, or
+the world's own limits: no change, its episode length); ``END_REASONS`` names
+why each trial ended. Each trial gets its own physics randomness: the scenario's object
 poses are perturbed by a small random shift and yaw before physics settles
 them, so trials of one scenario differ the way repeated real trials do.
 
@@ -50,9 +51,11 @@ class EvalConfig:
 
 
 # Why a trial ended (``end_reason``), first match in this order. "action limit" = still running after the
-# evaluation's ``max_actions``; the others are the world's own episode ends.
-END_REASONS = ("action limit", "target grasped", "physics failure", "target left the workspace", "workspace empty",
-               "no change", "world's episode limit")
+# evaluation's ``max_actions``; the others are the world's own episode ends. (The world also ends an episode whose
+# workspace is empty, but then the target has left it too, or was grasped: that reason never shows on its own.)
+END_REASONS = ("action limit", "target grasped", "physics failure", "target left the workspace", "no change",
+               "world's episode limit")
+_WORLD_LIMIT = END_REASONS.index("world's episode limit")
 
 
 def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
@@ -60,8 +63,7 @@ def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
   info = state.info
   target_active = jnp.take_along_axis(state.active, state.target_slot[:, None].astype(jnp.int32), axis=1)[:, 0]
   conditions = (info["target_grasped"] > 0.5, ~info["physics_ok"].astype(bool), ~target_active,
-                ~jnp.any(state.active, axis=1), state.no_change_count >= max_no_change,
-                state.num_actions >= max_actions)
+                state.no_change_count >= max_no_change, state.num_actions >= max_actions)
   reason = jnp.zeros(state.done.shape, jnp.int32)
   for code in range(len(conditions), 0, -1):  # the first condition that holds wins
     reason = jnp.where(conditions[code - 1], code, reason)
@@ -138,7 +140,11 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     state = jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
     b = s * trials
     zeros_f = jnp.zeros((b,), jnp.float32)
-    ends = lambda st: end_reason(st, env.config.max_no_change, env.config.max_actions)  # noqa: E731
+    def ends(st):
+      reason = end_reason(st, env.config.max_no_change, env.config.max_actions)
+      # A world whose limit is this evaluation's (``--max-actions`` >= its own) ends at the evaluation's limit.
+      return jnp.where((reason == _WORLD_LIMIT) & (st.num_actions >= cfg.max_actions), 0, reason)
+
     carry0 = dict(state=state, finished=state.done, success=zeros_f,
                   num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
                   grasp_successes=zeros_f, pushes=zeros_f,
@@ -192,7 +198,7 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
   pushes = np.asarray(results["pushes"], float).ravel()
   n = success.size
   succ_actions = actions[success]
-  return {
+  out = {
       "trials": int(n),
       "success_rate": float(success.mean()) if n else 0.0,
       "mean_actions": float(succ_actions.mean()) if succ_actions.size else None,
@@ -204,10 +210,11 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
       "pushes_per_trial": float(pushes.mean()) if n else 0.0,
       "actions_per_trial": float(np.asarray(results["num_actions"]).mean()),
       "physics_ok": bool(np.asarray(results["physics_ok"]).all()),
-      # Fraction of trials that ended for each reason (``END_REASONS``); they sum to 1.
-      "ends": {name: float((np.asarray(results["end_reason"]).ravel() == code).mean()) if n else 0.0
-               for code, name in enumerate(END_REASONS)},
   }
+  if "end_reason" in results:  # fraction of the trials that ended for each reason (``END_REASONS``)
+    reasons = np.asarray(results["end_reason"]).ravel()
+    out["ends"] = {name: float((reasons == code).mean()) if n else 0.0 for code, name in enumerate(END_REASONS)}
+  return out
 
 
 def stack_slots(slot_tuples: Sequence[tuple]) -> tuple[np.ndarray, ...]:
