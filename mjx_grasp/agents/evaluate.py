@@ -64,9 +64,8 @@ def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
   target_active = jnp.take_along_axis(state.active, state.target_slot[:, None].astype(jnp.int32), axis=1)[:, 0]
   conditions = (info["target_grasped"] > 0.5, ~info["physics_ok"].astype(bool), ~target_active,
                 state.no_change_count >= max_no_change, state.num_actions >= max_actions)
-  reason = jnp.zeros(state.done.shape, jnp.int32)
-  for code in range(len(conditions), 0, -1):  # the first condition that holds wins
-    reason = jnp.where(conditions[code - 1], code, reason)
+  # The first condition that holds wins (codes 1, 2, ... in END_REASONS' order).
+  reason = jnp.select(conditions, [jnp.int32(code) for code in range(1, len(conditions) + 1)], jnp.int32(0))
   return jnp.where(state.done, reason, 0)
 
 
