@@ -87,6 +87,20 @@ def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: fl
           + ("  (rate and ETA include the compile)" if includes_compile else ""))
 
 
+def failure_warning(label: str, failures: dict[int, str]) -> str:
+  """The warning ``train_runs`` logs for runs that failed (run index -> ``FAILURE_REASONS`` value): what each kind
+  of failure that occurred did to its run, and where to look closer."""
+  from mjx_grasp.agents.dqn import FAILURE_REASONS
+
+  consequences = {
+      FAILURE_REASONS[1]: "after a non-finite loss a run's parameters are lost",
+      FAILURE_REASONS[2]: "a physics blow-up was undone and not learned from (train.stop_on_physics_failure=False)",
+  }
+  seen = [consequences.get(kind, kind) for kind in dict.fromkeys(failures.values())]
+  return (f"[{label}] warning: first failure of runs {failures}: {'; '.join(seen)}. "
+          "experiments.train of one setting stops at the failure with the scene saved")
+
+
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
                log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
   """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs
@@ -166,9 +180,7 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
   reasons = np.asarray(jax.device_get(states.failure.reason)).reshape(runs)
   failures = {int(i): FAILURE_REASONS.get(int(reasons[i]), "unknown") for i in np.flatnonzero(failed)}
   if failures:  # side-by-side runs never stop early, so say which runs saw one and what
-    log(f"[{label}] warning: first failure of runs {failures}: a physics blow-up was undone and not learned from "
-        "(train.stop_on_physics_failure=False); after a non-finite loss a run's parameters are lost. "
-        "experiments.train of one setting stops at the failure with the scene saved")
+    log(failure_warning(label, failures))
   steady = (done - per_chunk) * scenes * runs
   info = {
       "iterations": done, "iterations_planned": total, "stopped_early": done < total, "wall_s": wall,

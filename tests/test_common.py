@@ -57,3 +57,17 @@ def test_progress_line_names_the_run_state_and_marks_the_compiling_chunk():
   assert line.endswith("(rate and ETA include the compile)")
   assert "compile" not in progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "physics_failures": np.zeros(2)})
   assert format_eta(-5) == "0:00:00"
+
+
+def test_failure_warning_names_only_the_kinds_of_failure_that_occurred():
+  from experiments.common import failure_warning
+  from mjx_grasp.agents.dqn import FAILURE_REASONS
+
+  physics, loss = FAILURE_REASONS[2], FAILURE_REASONS[1]
+  only_physics = failure_warning("sweep", {0: physics, 3: physics})
+  assert only_physics.startswith("[sweep] warning: first failure of runs {0: ")
+  assert "undone and not learned from" in only_physics and "parameters are lost" not in only_physics
+  only_loss = failure_warning("sweep", {1: loss})
+  assert "parameters are lost" in only_loss and "undone" not in only_loss
+  both = failure_warning("sweep", {0: physics, 1: loss})
+  assert both.index("undone") < both.index("parameters are lost")  # in the order the runs name them
