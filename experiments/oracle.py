@@ -62,7 +62,7 @@ def make_trial(shape: str, cfg: scene.SceneConfig, pcfg: primitives.PrimitiveCon
     data = scene.set_object_poses(layout, data, pos[None],
                                   scene.yaw_quat(yaw)[None],
                                   jnp.array([True]))
-    data = scene.settle(mjx_model, data, settle_steps)
+    data = scene.settle(mjx_model, data, settle_steps, layout)
     p, q = scene.object_poses(layout, data)
     centre, quat = p[0], q[0]
     top = centre[2] + extents[2] / 2

@@ -233,3 +233,32 @@ def test_scene_config_validation():
     scene.SceneConfig(base_pos=(0.0, 0.0, 0.0))
   with pytest.raises(ValueError, match="workspace_size"):
     scene.SceneConfig(workspace_size=0.0)
+  with pytest.raises(ValueError, match="max_finger_speed must be > 0 or None"):
+    scene.SceneConfig(max_finger_speed=0.0)
+
+
+def test_limit_velocities_caps_objects_and_fingers_and_keeps_nan(cube_scene):
+  """The caps that keep violent contacts from spinning an object (or bouncing
+  a finger) up to NaN: over-fast motion is scaled back along its own
+  direction, slow motion is untouched, and NaN still reaches physics_ok."""
+  cfg, model, layout, _ = cube_scene
+  data = scene.initial_data(model, layout)
+  lin, ang = layout.slot_dof_index()[0, :3], layout.slot_dof_index()[0, 3:]
+  fin = np.asarray(layout.finger_dof_adr)
+  qvel = np.zeros(model.nv, np.float32)
+  qvel[lin], qvel[ang], qvel[fin] = [6.0, 8.0, 0.0], [0.0, 300.0, 400.0], [3.0, -0.5]
+  out = np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(qvel))).qvel)
+  np.testing.assert_allclose(out[lin], np.array([6.0, 8.0, 0.0]) * cfg.max_object_speed / 10.0, rtol=1e-6)
+  np.testing.assert_allclose(out[ang], np.array([0.0, 300.0, 400.0]) * cfg.max_object_angular_speed / 500.0,
+                             rtol=1e-6)
+  np.testing.assert_allclose(out[fin], [cfg.max_finger_speed, -0.5])
+  np.testing.assert_array_equal(np.delete(out, np.r_[lin, ang, fin]), np.delete(qvel, np.r_[lin, ang, fin]))
+
+  slow = qvel.copy()
+  slow[lin], slow[ang], slow[fin] = [0.3, 0.0, -0.1], [1.0, 2.0, 0.0], [0.2, 0.0]
+  np.testing.assert_array_equal(
+      np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(slow))).qvel), slow)
+  blown = qvel.copy()
+  blown[ang[0]] = np.nan
+  assert np.isnan(np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(blown))).qvel)[ang]).all()
+  assert scene.limit_velocities(None, data) is data  # None: uncapped, as settle(..., layout=None)

@@ -64,7 +64,7 @@ def run(args) -> dict:
 
   # One compiled physics call (``args.steps`` steps) serves both the settling
   # and the timing: every distinct scan length would compile MJX again.
-  steps = jax.jit(jax.vmap(lambda d: scene.settle(mjx_model, d, args.steps)))
+  steps = jax.jit(jax.vmap(lambda d: scene.settle(mjx_model, d, args.steps, layout)))
 
   def drop(key):
     pos, quat, active = scene.sample_drop_poses(key, cfg, args.objects)

@@ -236,7 +236,7 @@ class PushGraspEnv:
 
   def _start(self, pos, quat, slot_rgb, active, target) -> EnvState:
     data = scene_lib.set_object_poses(self.layout, self._data0, pos, quat, active)
-    data = scene_lib.settle(self.mjx_model, data, self.config.settle_steps)
+    data = scene_lib.settle(self.mjx_model, data, self.config.settle_steps, self.layout)
     data, active = self._park_outside(data, active)
     obs = self.render(data, slot_rgb, active, target)
     ok = _finite(data)

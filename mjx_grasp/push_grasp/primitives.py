@@ -245,6 +245,7 @@ def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
     ctrl = d.ctrl.at[arm_u].set((q_des + lead * qd_des).astype(dtype))
     ctrl = ctrl.at[fin_u].set(finger_cmd)
     d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
+    d = scene.limit_velocities(layout, d)
     return (d, q_des, ok_all & ok), None
 
   steps = jnp.arange(cfg.num_steps, dtype=jnp.float32)

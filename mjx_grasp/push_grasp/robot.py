@@ -82,8 +82,12 @@ class RobotConfig:
       make it large, and it keeps stiff gains stable at a 2 ms step.
     finger_kp: finger position gain (N/m); high, so a "close" command beyond
       the stroke saturates at ``finger_force``.
-    finger_kv: finger damping (N s/m); with ``finger_force`` it caps the
-      closing speed at about finger_force / finger_kv.
+    finger_kv: finger damping (N s/m). It does not cap the closing speed at
+      finger_force / finger_kv: the servo force kp * error - kv * speed is
+      clamped to ``finger_force``, so kv only slows the finger once
+      kv * speed > finger_kp * error - finger_force, i.e. above ~3.8 m/s for
+      the full 0.07 m close command here. The closing speed is bounded
+      instead by `SceneConfig.max_finger_speed` (the velocity limiter).
     finger_force: force limit per finger (N) -- the squeeze (RG2: 3-40 N).
     finger_armature: reflected inertia of the finger drive (kg); MuJoCo's
       constraint softness scales with effective mass, so a bare 50 g finger

@@ -51,6 +51,19 @@ class SceneConfig:
     drop_clearance: lowest dropped object's bottom height (m); the others are
       stacked above it in random order with ``drop_gap`` between them.
     robot: actuation / gripper settings.
+    max_object_angular_speed, max_object_speed: after every physics step of
+      `settle` and the primitives, each object's angular speed (rad/s) and
+      linear speed (m/s) are clipped to these (None: off), as game engines cap
+      body velocities. Pushes and grasps move objects at < 1 m/s and < ~20
+      rad/s. The cap stops a known MJX failure: a violent contact (stacked
+      drops landing on each other, a pad pressing an object into the table)
+      leaves an object spinning at 10^2-10^3 rad/s; at a 2 ms step the explicit
+      gyroscopic term then grows exponentially until the state goes NaN.
+    max_finger_speed: after the same steps, each finger slide joint's speed
+      is clipped to this (m/s; None: off). Force-limited at ``finger_force``,
+      the fingers otherwise close at up to ~3.8 m/s (`robot.RobotConfig`'s
+      ``finger_kv``), slam into their joint limits and, on an empty grasp,
+      bounce between them with growing amplitude until the state goes NaN.
   """
 
   workspace_size: float = 0.448
@@ -69,6 +82,9 @@ class SceneConfig:
   drop_clearance: float = 0.01
   drop_gap: float = 0.01
   robot: robot.RobotConfig = robot.RobotConfig()
+  max_object_angular_speed: float | None = 50.0
+  max_object_speed: float | None = 5.0
+  max_finger_speed: float | None = 1.0
 
   def __post_init__(self):
     if not self.workspace_size > 0:
@@ -89,6 +105,12 @@ class SceneConfig:
           f"side (x < {-self.workspace_size / 2})")
     if not 0 < self.drop_half_extent <= self.workspace_size / 2:
       raise ValueError("SceneConfig.drop_half_extent must be in (0, S/2]")
+    for name in ("max_object_angular_speed", "max_object_speed",
+                 "max_finger_speed"):
+      cap = getattr(self, name)
+      if cap is not None and not cap > 0:
+        raise ValueError(f"SceneConfig.{name} must be > 0 or None (no cap), "
+                         f"got {cap}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +137,8 @@ class SceneLayout:
     pad_half_height: half the pads' extent along the approach axis (m).
     home_qpos: arm joint angles at home (out of the camera's view).
     workspace_size: S (m).
+    max_object_angular_speed, max_object_speed, max_finger_speed: velocity
+      caps (SceneConfig).
   """
 
   arm_qpos_adr: tuple[int, ...]
@@ -140,6 +164,9 @@ class SceneLayout:
   pad_half_height: float
   home_qpos: tuple[float, ...]
   workspace_size: float
+  max_object_angular_speed: float | None = None
+  max_object_speed: float | None = None
+  max_finger_speed: float | None = None
 
   @property
   def num_slots(self) -> int:
@@ -297,6 +324,9 @@ def build_model(cfg: SceneConfig = SceneConfig()
       pad_half_height=g.pad_half_height,
       home_qpos=home,
       workspace_size=cfg.workspace_size,
+      max_object_angular_speed=cfg.max_object_angular_speed,
+      max_object_speed=cfg.max_object_speed,
+      max_finger_speed=cfg.max_finger_speed,
   )
   # model.qpos0 stays all-zero for the robot: MuJoCo measures hinge angles
   # relative to qpos0, so editing it would silently change the kinematics.
@@ -403,13 +433,47 @@ def object_active(layout: SceneLayout, data: mjx.Data,
   return jnp.all(jnp.abs(pos[:, :2]) <= half, axis=1)
 
 
-def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int) -> mjx.Data:
-  """Steps physics ``num_steps`` times (a `lax.scan`; static length)."""
+def limit_velocities(layout: SceneLayout | None, data: mjx.Data
+                     ) -> mjx.Data:
+  """Clips each slot's linear / angular speed and each finger slide's speed
+  to the layout's caps (None: that cap is off)."""
+  if layout is None:
+    return data
+  qvel = data.qvel
+  if not (layout.max_object_angular_speed is None
+          and layout.max_object_speed is None):
+    idx = layout.slot_dof_index()  # (N, 6): linear then angular
+    v = qvel[idx]
+
+    def clip(x, cap):
+      if cap is None:
+        return x
+      n = jnp.linalg.norm(x, axis=-1, keepdims=True)
+      # NaN stays NaN (physics_ok still reports it).
+      return x * jnp.minimum(1.0, cap / jnp.maximum(n, 1e-12))
+
+    v = jnp.concatenate([clip(v[:, :3], layout.max_object_speed),
+                         clip(v[:, 3:], layout.max_object_angular_speed)], -1)
+    qvel = qvel.at[idx].set(v.astype(qvel.dtype))
+  if layout.max_finger_speed is not None:
+    fin = np.asarray(layout.finger_dof_adr)
+    cap = float(layout.max_finger_speed)
+    qvel = qvel.at[fin].set(jnp.clip(qvel[fin], -cap, cap))
+  return data.replace(qvel=qvel)
+
+
+def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int,
+           layout: SceneLayout | None) -> mjx.Data:
+  """Steps physics ``num_steps`` times (a `lax.scan`; static length).
+
+  ``layout``'s object and finger velocity caps apply after every step, as in
+  the primitives (`limit_velocities`); None steps uncapped physics.
+  """
   if int(num_steps) < 0:
     raise ValueError(f"settle: num_steps must be >= 0, got {num_steps}")
 
   def body(d, _):
-    return mjx.step(mjx_model, d), None
+    return limit_velocities(layout, mjx.step(mjx_model, d)), None
 
   data, _ = jax.lax.scan(body, data, None, length=int(num_steps))
   return data
