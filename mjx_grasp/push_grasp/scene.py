@@ -54,11 +54,12 @@ class SceneConfig:
     max_object_angular_speed, max_object_speed: after every physics step of
       `settle` and the primitives, each object's angular speed (rad/s) and
       linear speed (m/s) are clipped to these (None: off), as game engines cap
-      body velocities. Pushes and grasps move objects at < 1 m/s and < ~20
-      rad/s. The cap stops a known MJX failure: a violent contact (stacked
-      drops landing on each other, a pad pressing an object into the table)
-      leaves an object spinning at 10^2-10^3 rad/s; at a 2 ms step the explicit
-      gyroscopic term then grows exponentially until the state goes NaN.
+      body velocities. Pushes and grasps should move objects far slower
+      (estimated < 1 m/s, < ~20 rad/s; not measured). The cap stops a known
+      MJX failure: a violent contact (stacked drops landing on each other, a
+      pad pressing an object into the table) leaves an object spinning at
+      10^2-10^3 rad/s; at a 2 ms step the explicit gyroscopic term then grows
+      exponentially until the state goes NaN.
     max_finger_speed: after the same steps, each finger slide joint's speed
       is clipped to this (m/s; None: off). Force-limited at ``finger_force``,
       the fingers otherwise close at up to ~3.8 m/s (`robot.RobotConfig`'s
