@@ -94,11 +94,12 @@ def failure_warning(label: str, failures: dict[int, str]) -> str:
 
   consequences = {
       FAILURE_REASONS[1]: "after a non-finite loss a run's parameters are lost",
-      FAILURE_REASONS[2]: "a physics blow-up was undone and not learned from (train.stop_on_physics_failure=False)",
+      FAILURE_REASONS[2]: ("a physics blow-up was undone and not learned from (side-by-side runs go on whatever "
+                           "train.stop_on_physics_failure says)"),
   }
   seen = [consequences.get(kind, kind) for kind in dict.fromkeys(failures.values())]
-  return (f"[{label}] warning: first failure of runs {failures}: {'; '.join(seen)}. "
-          "experiments.train of one setting stops at the failure with the scene saved")
+  return (f"[{label}] warning: first failure of runs {failures}: {'; '.join(seen)}. experiments.train of one "
+          "setting saves the offending scene, and stops unless train.stop_on_physics_failure=False tolerates it")
 
 
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,

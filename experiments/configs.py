@@ -399,6 +399,24 @@ def _replace_weight(weights: Any, name: str, value: float) -> Any:
   raise ValueError(f"hparams.reward_weights: cannot override {name!r} on {type(weights).__name__}")
 
 
+MISSING = "<missing>"
+
+
+def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+  """(dotted key, stored value, current value) wherever two ``to_dict`` trees (as read back from JSON) differ; a
+  key one side lacks has the value ``MISSING`` there (on the stored side: a setting added to the code after the
+  run was written)."""
+  if not (isinstance(stored, dict) and isinstance(current, dict)):
+    return [] if stored == current else [(path.rstrip("."), stored, current)]
+  out = []
+  for key in list(stored) + [k for k in current if k not in stored]:
+    if key in stored and key in current:
+      out += differences(stored[key], current[key], f"{path}{key}.")
+    else:
+      out.append((f"{path}{key}", stored.get(key, MISSING), current.get(key, MISSING)))
+  return out
+
+
 def to_dict(cfg: Any) -> Any:
   """JSON-friendly nested dict of a config tree."""
   if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):

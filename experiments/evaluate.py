@@ -29,13 +29,20 @@ from experiments.common import device_info, enable_compilation_cache, write_json
 CHECKPOINTS = "checkpoints"
 
 
-def _from_dict(template: Any, data: Any) -> Any:
-  """Rebuilds a frozen-dataclass config tree from ``configs.to_dict`` output."""
+def _from_dict(template: Any, data: Any, path: str = "", missing: list[str] | None = None) -> Any:
+  """Rebuilds a frozen-dataclass config tree from ``configs.to_dict`` output.
+
+  A field the data lacks (a setting added to the code after the run was saved) keeps the template's value; its
+  dotted path is appended to ``missing``.
+  """
   if dataclasses.is_dataclass(template) and isinstance(data, dict):
     kwargs = {}
     for f in dataclasses.fields(template):
+      key = f"{path}{f.name}"
       if f.name in data:
-        kwargs[f.name] = _from_dict(getattr(template, f.name), data[f.name])
+        kwargs[f.name] = _from_dict(getattr(template, f.name), data[f.name], key + ".", missing)
+      elif missing is not None:
+        missing.append(key)
     return dataclasses.replace(template, **kwargs)
   if isinstance(template, tuple) or isinstance(data, list):
     items = list(data) if isinstance(data, (list, tuple)) else [data]
@@ -49,8 +56,12 @@ def _listify(v: Any) -> Any:
   return tuple(_listify(x) for x in v) if isinstance(v, list) else v
 
 
-def load_run_config(run_dir: str) -> configs_lib.RunConfig:
-  """The ``RunConfig`` a run folder was trained with."""
+def load_run_config(run_dir: str, log=print) -> configs_lib.RunConfig:
+  """The ``RunConfig`` a run folder was trained with.
+
+  Settings the saved config predates take this code's defaults of its named config, and ``log`` says which: an
+  older policy is then evaluated in today's world (e.g. with the world's velocity caps).
+  """
   path = os.path.join(run_dir, "config.json")
   if not os.path.exists(path):
     raise FileNotFoundError(
@@ -60,7 +71,12 @@ def load_run_config(run_dir: str) -> configs_lib.RunConfig:
     data = json.load(f)
   name = data.get("name", "custom")
   template = configs_lib.CONFIGS[name]() if name in configs_lib.CONFIGS else configs_lib.RunConfig()
-  return _from_dict(template, data)
+  missing: list[str] = []
+  cfg = _from_dict(template, data, missing=missing)
+  if missing:
+    log(f"[evaluate] warning: {path} predates the settings {', '.join(missing)}: they take this code's defaults "
+        f"for config {name!r}")
+  return cfg
 
 
 def load_policy(run_dir: str, step: int | None = None) -> tuple[Any, int]:

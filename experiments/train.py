@@ -93,8 +93,17 @@ def run(
   if resume_step is not None and os.path.exists(config_path):
     with open(config_path) as f:
       stored = json.load(f)
-    if stored != json.loads(json.dumps(config_dict)):
-      raise ValueError(f"{out} holds a run of a different config; use another --out or the same config/overrides")
+    diffs = configs_lib.differences(stored, json.loads(json.dumps(config_dict)))
+    added = [key for key, old, _ in diffs if old is configs_lib.MISSING]
+    changed = [f"{key} (stored {old!r}, now {new!r})" for key, old, new in diffs if old is not configs_lib.MISSING]
+    if changed:
+      raise ValueError(
+          f"{out} holds a run of a different config, which differs at {'; '.join(changed[:6])}"
+          f"{f' and {len(changed) - 6} more' if len(changed) > 6 else ''}; use another --out or the same "
+          "config/overrides")
+    if added:  # the run is the user's work: go on with it, and say what is new
+      log(f"[train] warning: {out} was written before the settings {', '.join(added)} existed: resuming with "
+          "this code's values for them")
   write_json_atomic(config_path, config_dict)
 
   trainer = dqn.make_train(cfg.train, env, network)

@@ -69,5 +69,6 @@ def test_failure_warning_names_only_the_kinds_of_failure_that_occurred():
   assert "undone and not learned from" in only_physics and "parameters are lost" not in only_physics
   only_loss = failure_warning("sweep", {1: loss})
   assert "parameters are lost" in only_loss and "undone" not in only_loss
-  both = failure_warning("sweep", {0: physics, 1: loss})
-  assert both.index("undone") < both.index("parameters are lost")  # in the order the runs name them
+  both = failure_warning("sweep", {0: loss, 1: physics, 2: loss})
+  assert both.index("parameters are lost") < both.index("undone")  # in the order the runs name them, once each
+  assert both.count("parameters are lost") == 1

@@ -89,3 +89,11 @@ def test_named_configs_build_and_validate():
   assert configs.get_config("grasping_only").train.grasping_only
   assert not configs.get_config("vpg_target").train.network.cam
   assert configs.get_config("git").train.network.shared_trunk
+
+
+def test_differences_name_each_changed_added_and_removed_key():
+  stored = {"a": 1, "b": {"c": 2, "d": [1, 2], "gone": 0}}
+  current = {"a": 1, "b": {"c": 3, "d": [1, 2], "new": None}}
+  assert configs.differences(stored, current) == [
+      ("b.c", 2, 3), ("b.gone", 0, configs.MISSING), ("b.new", configs.MISSING, None)]
+  assert configs.differences(stored, stored) == []

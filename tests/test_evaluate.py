@@ -41,9 +41,16 @@ def test_smoke_trains_on_the_mjx_world(smoke_run):
   assert summary["eval_random_pixel"]["push_ratio"] > 0.0 and summary["eval_greedy"]["grasps"] >= 0
 
 
-def test_run_config_round_trips(smoke_run):
+def test_run_config_round_trips(smoke_run, tmp_path):
   cfg, out, _, _ = smoke_run
-  assert evaluate_cli.load_run_config(str(out)) == cfg
+  logs = []
+  assert evaluate_cli.load_run_config(str(out), log=logs.append) == cfg and not logs
+  # A run saved before a setting existed loads with the code's default for it, and says so.
+  data = json.loads((out / "config.json").read_text())
+  del data["train"]["env"]["scene"]["max_finger_speed"]
+  (tmp_path / "config.json").write_text(json.dumps(data))
+  assert evaluate_cli.load_run_config(str(tmp_path), log=logs.append) == cfg
+  assert len(logs) == 1 and "predates the settings train.env.scene.max_finger_speed:" in logs[0], logs
 
 
 def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):

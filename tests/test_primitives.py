@@ -233,32 +233,52 @@ def test_scene_config_validation():
     scene.SceneConfig(base_pos=(0.0, 0.0, 0.0))
   with pytest.raises(ValueError, match="workspace_size"):
     scene.SceneConfig(workspace_size=0.0)
-  with pytest.raises(ValueError, match="max_finger_speed must be > 0 or None"):
+  with pytest.raises(ValueError, match="max_finger_speed must be a number > 0 or None"):
     scene.SceneConfig(max_finger_speed=0.0)
+  with pytest.raises(ValueError, match="max_object_speed must be a number"):
+    scene.SceneConfig(max_object_speed=True)
 
 
-def test_limit_velocities_caps_objects_and_fingers_and_keeps_nan(cube_scene):
+def test_limit_velocities_caps_objects_and_fingers_and_keeps_nan():
   """The caps that keep violent contacts from spinning an object (or bouncing
   a finger) up to NaN: over-fast motion is scaled back along its own
-  direction, slow motion is untouched, and NaN still reaches physics_ok."""
-  cfg, model, layout, _ = cube_scene
+  direction, slot by slot, slow motion and the arm are untouched, and NaN
+  still reaches physics_ok."""
+  cfg = scene.SceneConfig(object_pool=("cube", "plank"))
+  model, layout = scene.build_model(cfg)  # MuJoCo only: the limiter needs no MJX compile
   data = scene.initial_data(model, layout)
-  lin, ang = layout.slot_dof_index()[0, :3], layout.slot_dof_index()[0, 3:]
+  dof = layout.slot_dof_index()
   fin = np.asarray(layout.finger_dof_adr)
+  arm = np.asarray(layout.arm_dof_adr)
   qvel = np.zeros(model.nv, np.float32)
-  qvel[lin], qvel[ang], qvel[fin] = [6.0, 8.0, 0.0], [0.0, 300.0, 400.0], [3.0, -0.5]
+  qvel[arm] = np.linspace(-2.0, 2.0, arm.size)  # the arm is never capped
+  qvel[dof[0, :3]], qvel[dof[0, 3:]] = [6.0, 8.0, 0.0], [0.0, 300.0, 400.0]  # slot 0: too fast both ways
+  qvel[dof[1, :3]], qvel[dof[1, 3:]] = [0.3, 0.0, -0.1], [1.0, 2.0, 0.0]  # slot 1: slow, untouched
+  qvel[fin] = [3.0, -3.0]  # opening and closing
   out = np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(qvel))).qvel)
-  np.testing.assert_allclose(out[lin], np.array([6.0, 8.0, 0.0]) * cfg.max_object_speed / 10.0, rtol=1e-6)
-  np.testing.assert_allclose(out[ang], np.array([0.0, 300.0, 400.0]) * cfg.max_object_angular_speed / 500.0,
+  np.testing.assert_allclose(out[dof[0, :3]], np.array([6.0, 8.0, 0.0]) * cfg.max_object_speed / 10.0, rtol=1e-6)
+  np.testing.assert_allclose(out[dof[0, 3:]], np.array([0.0, 300.0, 400.0]) * cfg.max_object_angular_speed / 500.0,
                              rtol=1e-6)
-  np.testing.assert_allclose(out[fin], [cfg.max_finger_speed, -0.5])
-  np.testing.assert_array_equal(np.delete(out, np.r_[lin, ang, fin]), np.delete(qvel, np.r_[lin, ang, fin]))
+  np.testing.assert_array_equal(out[dof[1]], qvel[dof[1]])
+  np.testing.assert_allclose(out[fin], [cfg.max_finger_speed, -cfg.max_finger_speed])
+  rest = np.setdiff1d(np.arange(model.nv), np.r_[dof[0], fin])
+  np.testing.assert_array_equal(out[rest], qvel[rest])
 
-  slow = qvel.copy()
-  slow[lin], slow[ang], slow[fin] = [0.3, 0.0, -0.1], [1.0, 2.0, 0.0], [0.2, 0.0]
-  np.testing.assert_array_equal(
-      np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(slow))).qvel), slow)
   blown = qvel.copy()
-  blown[ang[0]] = np.nan
-  assert np.isnan(np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(blown))).qvel)[ang]).all()
+  blown[dof[0, 3]] = np.nan
+  blown_out = np.asarray(scene.limit_velocities(layout, data.replace(qvel=jnp.asarray(blown))).qvel)
+  assert np.isnan(blown_out[dof[0, 3:]]).all()
   assert scene.limit_velocities(None, data) is data  # None: uncapped, as settle(..., layout=None)
+
+
+def test_settle_applies_the_velocity_caps(cube_scene):
+  """settle caps after every step (the primitives' scan calls the same limiter after each mjx.step)."""
+  cfg, model, layout, mjx_model = cube_scene
+  data = scene.initial_data(model, layout)
+  data = scene.set_object_poses(layout, data, jnp.array([[0.0, 0.0, 0.2]]), scene.yaw_quat(0.0)[None],
+                                jnp.array([True]))  # in the air: no contact slows it
+  dof = layout.slot_dof_index()[0]
+  data = data.replace(qvel=data.qvel.at[dof[3:]].set(jnp.array([0.0, 0.0, 500.0])))
+  capped = jax.jit(lambda d: scene.settle(mjx_model, d, 1, layout))(data)
+  # One free-flight step barely slows a 500 rad/s spin; exactly the cap means the limiter ran.
+  assert np.linalg.norm(np.asarray(capped.qvel)[dof[3:]]) == pytest.approx(cfg.max_object_angular_speed, rel=1e-5)

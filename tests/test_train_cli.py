@@ -117,6 +117,19 @@ def test_time_limit_stops_checkpointed_and_the_same_command_finishes(tmp_path):
   # Stopped after the first chunk (2 iterations), off the checkpoint_every=4 grid, yet checkpointed.
   assert summary["stopped_early"] and summary["iterations"] == 2 and summary["iterations_planned"] == 8
   assert ckpt.latest_checkpoint_step(os.path.join(out, "checkpoints")) == 2
-  summary = train.run(cfg, out, env=ToyWorld(), log=lambda s: None)
+  # A run written by older code: a changed setting refuses to resume, naming it; a setting added since (missing
+  # from the stored config) resumes with a warning naming it, since the run is the user's work.
+  path = os.path.join(out, "config.json")
+  with open(path) as f:
+    stored = json.load(f)
+  with open(path, "w") as f:
+    json.dump({**stored, "checkpoint_every": 5}, f)
+  with pytest.raises(ValueError, match=r"differs at checkpoint_every \(stored 5, now 4\)"):
+    train.run(cfg, out, env=ToyWorld(), log=lambda s: None)
+  with open(path, "w") as f:
+    json.dump({k: v for k, v in stored.items() if k != "keep_checkpoints"}, f)
+  logs = []
+  summary = train.run(cfg, out, env=ToyWorld(), log=logs.append)
+  assert any("before the settings keep_checkpoints existed" in line for line in logs), logs
   assert not summary["stopped_early"] and summary["iterations"] == 8
   assert [json.loads(x)["iteration"] for x in open(os.path.join(out, "metrics.jsonl"))] == list(range(8))

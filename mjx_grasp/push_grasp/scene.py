@@ -62,9 +62,11 @@ class SceneConfig:
       exponentially until the state goes NaN.
     max_finger_speed: after the same steps, each finger slide joint's speed
       is clipped to this (m/s; None: off). Force-limited at ``finger_force``,
-      the fingers otherwise close at up to ~3.8 m/s (`robot.RobotConfig`'s
-      ``finger_kv``), slam into their joint limits and, on an empty grasp,
-      bounce between them with growing amplitude until the state goes NaN.
+      the fingers otherwise hit their joint limits at 1.6-4 m/s (measured;
+      `robot.RobotConfig`'s ``finger_kv`` does not slow them) and, on an
+      empty grasp, bounce between them with growing amplitude until the state
+      goes NaN. At 1 m/s the 0.05 m stroke takes ~0.06 s (estimated) of the
+      0.1 s close segment.
   """
 
   workspace_size: float = 0.448
@@ -109,9 +111,10 @@ class SceneConfig:
     for name in ("max_object_angular_speed", "max_object_speed",
                  "max_finger_speed"):
       cap = getattr(self, name)
-      if cap is not None and not cap > 0:
-        raise ValueError(f"SceneConfig.{name} must be > 0 or None (no cap), "
-                         f"got {cap}")
+      number = isinstance(cap, (int, float)) and not isinstance(cap, bool)
+      if cap is not None and not (number and cap > 0):
+        raise ValueError(f"SceneConfig.{name} must be a number > 0 or None "
+                         f"(no cap), got {cap!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,9 +168,9 @@ class SceneLayout:
   pad_half_height: float
   home_qpos: tuple[float, ...]
   workspace_size: float
-  max_object_angular_speed: float | None = None
-  max_object_speed: float | None = None
-  max_finger_speed: float | None = None
+  max_object_angular_speed: float | None
+  max_object_speed: float | None
+  max_finger_speed: float | None
 
   @property
   def num_slots(self) -> int:
@@ -437,7 +440,12 @@ def object_active(layout: SceneLayout, data: mjx.Data,
 def limit_velocities(layout: SceneLayout | None, data: mjx.Data
                      ) -> mjx.Data:
   """Clips each slot's linear / angular speed and each finger slide's speed
-  to the layout's caps (None: that cap is off)."""
+  to the layout's caps (None: that cap is off).
+
+  Applied after a step, so the step's position update used the speed before
+  clipping: a finger gains < 0.2 m/s per 2 ms step, so the overshoot of one
+  step is < 0.3 mm.
+  """
   if layout is None:
     return data
   qvel = data.qvel
