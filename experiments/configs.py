@@ -417,6 +417,12 @@ def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, An
   return out
 
 
+def added_since(stored: Any, current: Any) -> list[str]:
+  """Dotted keys of ``current`` (a ``to_dict`` tree) that ``stored`` lacks: settings added to the code after the
+  stored run was written."""
+  return [key for key, old, _ in differences(stored, current) if old is MISSING]
+
+
 def to_dict(cfg: Any) -> Any:
   """JSON-friendly nested dict of a config tree."""
   if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):

@@ -29,20 +29,14 @@ from experiments.common import device_info, enable_compilation_cache, write_json
 CHECKPOINTS = "checkpoints"
 
 
-def _from_dict(template: Any, data: Any, path: str = "", missing: list[str] | None = None) -> Any:
-  """Rebuilds a frozen-dataclass config tree from ``configs.to_dict`` output.
-
-  A field the data lacks (a setting added to the code after the run was saved) keeps the template's value; its
-  dotted path is appended to ``missing``.
-  """
+def _from_dict(template: Any, data: Any) -> Any:
+  """Rebuilds a frozen-dataclass config tree from ``configs.to_dict`` output; a field the data lacks keeps the
+  template's value."""
   if dataclasses.is_dataclass(template) and isinstance(data, dict):
     kwargs = {}
     for f in dataclasses.fields(template):
-      key = f"{path}{f.name}"
       if f.name in data:
-        kwargs[f.name] = _from_dict(getattr(template, f.name), data[f.name], key + ".", missing)
-      elif missing is not None:
-        missing.append(key)
+        kwargs[f.name] = _from_dict(getattr(template, f.name), data[f.name])
     return dataclasses.replace(template, **kwargs)
   if isinstance(template, tuple) or isinstance(data, list):
     items = list(data) if isinstance(data, (list, tuple)) else [data]
@@ -71,8 +65,8 @@ def load_run_config(run_dir: str, log=print) -> configs_lib.RunConfig:
     data = json.load(f)
   name = data.get("name", "custom")
   template = configs_lib.CONFIGS[name]() if name in configs_lib.CONFIGS else configs_lib.RunConfig()
-  missing: list[str] = []
-  cfg = _from_dict(template, data, missing=missing)
+  cfg = _from_dict(template, data)
+  missing = configs_lib.added_since(data, configs_lib.to_dict(cfg))
   if missing:
     log(f"[evaluate] warning: {path} predates the settings {', '.join(missing)}: they take this code's defaults "
         f"for config {name!r}")

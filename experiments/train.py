@@ -93,9 +93,10 @@ def run(
   if resume_step is not None and os.path.exists(config_path):
     with open(config_path) as f:
       stored = json.load(f)
-    diffs = configs_lib.differences(stored, json.loads(json.dumps(config_dict)))
-    added = [key for key, old, _ in diffs if old is configs_lib.MISSING]
-    changed = [f"{key} (stored {old!r}, now {new!r})" for key, old, new in diffs if old is not configs_lib.MISSING]
+    current = json.loads(json.dumps(config_dict))
+    added = configs_lib.added_since(stored, current)
+    changed = [f"{key} (stored {old!r}, now {new!r})" for key, old, new in configs_lib.differences(stored, current)
+               if old is not configs_lib.MISSING]
     if changed:
       raise ValueError(
           f"{out} holds a run of a different config, which differs at {'; '.join(changed[:6])}"

@@ -97,3 +97,4 @@ def test_differences_name_each_changed_added_and_removed_key():
   assert configs.differences(stored, current) == [
       ("b.c", 2, 3), ("b.gone", 0, configs.MISSING), ("b.new", configs.MISSING, None)]
   assert configs.differences(stored, stored) == []
+  assert configs.added_since(stored, current) == ["b.new"]
