@@ -172,7 +172,7 @@ def cpu() -> RunConfig:
       stop_on_physics_failure=False,
       # ~1.5 of the 4 episodes end per iteration (measured), so one fresh scene per round resets fewest scenes.
       # Whether that is faster on CPU is not shown: a shared-machine benchmark gave 1.40 actions/s against 1.52
-      # for reset_fraction=1.0, within its noise (README, "Measured results").
+      # for reset_fraction=1.0, within its noise (README, "Push-grasp: how to use it", auto-reset).
       reset_fraction=0.25,
   )
   # A small net learns faster with a larger step than the ResNet-50's 1e-4; and fewer
