@@ -1,4 +1,7 @@
-"""Trace greedy trials of a saved policy on one scenario: per action, what it did and where the target went."""
+"""Trace greedy trials of a saved policy on one scenario: per action, what it did and where the target went.
+
+  python trace.py POLICY_DIR SCENARIO.json TRIALS ACTIONS [SEED]   (SOLREF="0.004 1" probes stiffer contacts)
+"""
 import sys, json, dataclasses, time
 import numpy as np, jax, jax.numpy as jnp
 from experiments import evaluate as ev
@@ -12,6 +15,12 @@ variables, _ = ev.load_policy(policy)
 sc = scen_lib.load_scenario(scen_path)
 pool = scen_lib.pool_for_scenarios([sc])
 env_cfg = cfg.train.env
+import os
+if os.environ.get("SOLREF"):  # probe: another contact time constant for objects, table and pads
+  sr = os.environ["SOLREF"]
+  env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(
+      env_cfg.scene, solref=sr, robot=dataclasses.replace(env_cfg.scene.robot, solref=sr)))
+  print("solref", sr)
 env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
                               num_objects=min(env_cfg.num_objects, len(pool)), max_actions=max(env_cfg.max_actions, 20))
 env = env_lib.PushGraspEnv(env_cfg)
@@ -39,6 +48,8 @@ def policy_step(state):
   raw_vel = jax.vmap(lambda d: d.qvel[jnp.asarray(lay.slot_dof_index())])(raw)
   return a, pos_a, nxt, raw_pos, raw_vel, outcome
 
+ended = {}
+fast = 0
 for t in range(actions):
   t0 = time.time()
   a, pa, nxt, raw_pos, raw_vel, oc = policy_step(state)
@@ -54,7 +65,15 @@ for t in range(actions):
           f"| grasp_ok {float(i['grasp_success'][b]):.0f} tgt_grasped {float(i['target_grasped'][b]):.0f} lost {float(i['target_lost'][b]):.0f} "
           f"phys {bool(i['physics_ok'][b])} | moved {np.round(d, 3)} active {np.asarray(nxt.active[b]).astype(int)}", flush=True)
     print(f"     raw target end {np.round(np.asarray(raw_pos[b, ti]), 3)} lifted_slot {int(oc.lifted_slot[b])} rise {np.round(np.asarray(oc.slot_rise[b]), 3)} gap {float(oc.finger_gap[b]):.3f} target speed {np.linalg.norm(np.asarray(raw_vel[b, ti, :3])):.2f} ang {np.linalg.norm(np.asarray(raw_vel[b, ti, 3:])):.1f}", flush=True)
+  for b in range(trials):
+    if not bool(state.done[b]):
+      sp = np.linalg.norm(np.asarray(raw_vel[b, :, :3]), axis=1)
+      fast += int(sp.max() > 1.0)
+      if bool(nxt.done[b]):
+        ended[b] = "grasped" if float(nxt.info["target_grasped"][b]) else ("lost" if float(nxt.info["target_lost"][b]) else "other")
   state = nxt
   print(f"-- step {t} {time.time()-t0:.0f}s", flush=True)
   if bool(jnp.all(state.done)):
     break
+print(f"SUMMARY trials {trials}: ended {sorted(ended.items())}; grasped {sum(v == 'grasped' for v in ended.values())}, "
+      f"lost {sum(v == 'lost' for v in ended.values())}; primitives leaving an object faster than 1 m/s: {fast}")
