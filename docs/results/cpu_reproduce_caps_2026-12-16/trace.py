@@ -2,7 +2,11 @@
 
   python trace.py POLICY_DIR SCENARIO.json TRIALS ACTIONS [SEED]   (SOLREF="0.004 1" probes stiffer contacts)
 """
-import sys, json, dataclasses, time
+import dataclasses
+import os
+import sys
+import time
+
 import numpy as np, jax, jax.numpy as jnp
 from experiments import evaluate as ev
 from mjx_grasp.agents import evaluate as eval_lib
@@ -15,7 +19,6 @@ variables, _ = ev.load_policy(policy)
 sc = scen_lib.load_scenario(scen_path)
 pool = scen_lib.pool_for_scenarios([sc])
 env_cfg = cfg.train.env
-import os
 if os.environ.get("SOLREF"):  # probe: another contact time constant for objects, table and pads
   sr = os.environ["SOLREF"]
   env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(
@@ -53,7 +56,7 @@ fast = 0
 for t in range(actions):
   t0 = time.time()
   a, pa, nxt, raw_pos, raw_vel, oc = policy_step(state)
-  p0, _ = scene_lib.object_poses(lay, state.data) if False else (np.asarray(jax.vmap(lambda d: scene_lib.object_poses(lay, d)[0])(state.data)), None)
+  p0 = np.asarray(jax.vmap(lambda d: scene_lib.object_poses(lay, d)[0])(state.data))
   p1 = np.asarray(jax.vmap(lambda d: scene_lib.object_poses(lay, d)[0])(nxt.data))
   for b in range(trials):
     if bool(state.done[b]):
