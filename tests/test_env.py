@@ -16,6 +16,7 @@ import pytest
 from mjx_grasp.push_grasp import env as env_lib
 from mjx_grasp.push_grasp import scenarios as scen_lib
 from mjx_grasp.push_grasp import scene as scene_lib
+from mjx_grasp.push_grasp import heightmap as heightmap_lib
 from mjx_grasp.push_grasp.heightmap import HeightmapConfig, world_to_pixel
 
 RES = 32
@@ -116,6 +117,24 @@ def test_grasp_on_empty_table_fails_and_push_moves_target(small_env):
   assert float(push.reward[1]) >= 0.25
   assert not bool(push.done[1])
   assert int(push.num_actions[1]) == 1
+
+
+def test_pad_floor_reads_the_surface_under_the_open_pads(small_env):
+  env = small_env[0]
+  hm = env.config.heightmap
+  # A 4 cm ledge 5-7 cm along +x of the grasp point: under the pads when the
+  # jaw axis is along x (either way round), clear of them across it.
+  rows, cols = np.meshgrid(np.arange(RES), np.arange(RES), indexing="ij")
+  x, y = (np.asarray(v) for v in heightmap_lib.pixel_to_world(rows, cols, hm))
+  depth = np.where((x > 0.05) & (x < 0.07) & (np.abs(y) < 0.02), 0.04, 0.0)
+  obs = env_lib.Observation(colour=jnp.zeros((RES, RES, 3)), depth=jnp.asarray(depth, jnp.float32),
+                            target_mask=jnp.zeros((RES, RES)))
+  r, c = world_to_pixel(0.0, 0.0, hm)
+  floor = jax.jit(jax.vmap(env.pad_floor, in_axes=(None, 0)))
+  got = floor(obs, _action(1, 0, [r] * 3, [c] * 3).replace(rotation=jnp.array([0, 8, 4])))
+  np.testing.assert_allclose(np.asarray(got), [0.04, 0.04, 0.0])
+  # At the map's corner the pads hang over the edge: the surface there counts as the table.
+  assert float(floor(obs, _action(1, 4, [0], [0]))[0]) == 0.0
 
 
 def test_batch_equals_single_scenes(small_env):

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
+from mujoco.mjx._src import support as mjx_support
 
 from mjx_grasp.push_grasp import objects, primitives, robot, scene
 
@@ -121,6 +125,85 @@ def test_vmap_equals_single_scenes(batch_result, cube_primitive, cube_scene):
     assert angle < 3.0
 
 
+# --- a grasp whose open pad would land on a neighbour's top ----------------
+
+GRASP_AXIS = 0.3 + np.pi / 2  # across the target cube (yaw 0.3)
+TARGET = np.array([0.05, 0.03, CUBE_Z])
+# The neighbour's centre sits 62 mm along the jaw axis: under one open pad.
+NEIGHBOUR = TARGET + 0.062 * np.array([np.cos(GRASP_AXIS),
+                                       np.sin(GRASP_AXIS), 0.0])
+
+
+@pytest.fixture(scope="module")
+def blocked_grasps():
+  """Per-step records of the grasp of a cube whose neighbour lies under a pad.
+
+  Returns {"floor", "guard", "unguarded"}: the default config given the
+  neighbour's top as pad floor; the default config without it (only the
+  press limit acts); and without either (`max_press_depth` huge), the code
+  before docs/results/grasp_floor_2026-12-17.
+  """
+  cfg = scene.SceneConfig(object_pool=("cube", "cube"))
+  model, layout = scene.build_model(cfg)
+  mjx_model = mjx.put_model(model)
+  pads = np.asarray(layout.pad_geom_ids)
+
+  def record(d, command):
+    del command
+    con = d._impl.contact
+    normal = jax.vmap(lambda i: mjx_support.contact_force(mjx_model, d, i)[0])(
+        jnp.arange(con.dist.shape[0]))
+    on_pad = jnp.isin(con.geom, pads).any(axis=1) & (con.dist < 0)
+    pos, _ = scene.object_poses(layout, d)
+    return dict(pad_force=jnp.max(jnp.where(on_pad, normal, 0.0)),
+                pad_bottom=d.geom_xpos[pads, 2].min() - layout.pad_half_height,
+                obj_pos=pos)
+
+  def run(pcfg, pad_floor):
+    data = scene.initial_data(model, layout)
+    data = scene.set_object_poses(
+        layout, data, jnp.asarray(np.stack([TARGET, NEIGHBOUR]), jnp.float32),
+        scene.yaw_quat(jnp.array([0.3, 0.3])), jnp.array([True, True]))
+    position = jnp.array([TARGET[0], TARGET[1], 2 * CUBE_Z], jnp.float32)
+    _, outcome, trace = primitives.execute_recorded(
+        mjx_model, layout, pcfg, data, primitives.GRASP, position,
+        jnp.float32(GRASP_AXIS), pad_floor, record)
+    return outcome, trace
+
+  default = primitives.PrimitiveConfig()
+  unguarded = dataclasses.replace(default, max_press_depth=10.0)
+  both = jax.jit(jax.vmap(lambda f: run(default, f)))(jnp.array([2 * CUBE_Z, 0.0]))
+  both = jax.device_get(both)
+  return dict(floor=jax.tree.map(lambda x: x[0], both),
+              guard=jax.tree.map(lambda x: x[1], both),
+              unguarded=jax.device_get(jax.jit(lambda: run(unguarded, 0.0))()),
+              layout=layout, config=default)
+
+
+def test_pad_floor_keeps_open_pads_off_a_neighbour(blocked_grasps):
+  outcome, trace = blocked_grasps["floor"]
+  # The pads never touch the neighbour's top (5 cm), servo overshoot included.
+  assert trace["pad_bottom"].min() > 2 * CUBE_Z + 0.001
+  moved = np.linalg.norm(trace["obj_pos"][-1] - trace["obj_pos"][0], axis=1)
+  assert moved.max() < 0.002, moved
+  # Closing above both cube tops grasps nothing, and says so.
+  assert not bool(outcome.grasp_success) and bool(outcome.physics_ok)
+
+
+def test_press_depth_limits_how_hard_a_blocked_grasp_presses(blocked_grasps):
+  _, guarded = blocked_grasps["guard"]
+  _, unguarded = blocked_grasps["unguarded"]
+  # Without a floor the pad lands on the neighbour either way (and stops
+  # there, ~4 cm above its command); the limit decides how hard the arm then
+  # presses on a 75 g cube.
+  for trace in (guarded, unguarded):
+    assert trace["pad_bottom"].min() > 2 * CUBE_Z - 0.003
+  b = blocked_grasps["config"].boundaries(blocked_grasps["config"].grasp_steps)
+  close = slice(b[1], b[2])
+  assert guarded["pad_force"][close].max() < 40.0
+  assert unguarded["pad_force"][close].max() > 2 * guarded["pad_force"][close].max()
+
+
 def test_execute_rejects_bad_position(cube_scene):
   _, _, layout, mjx_model = cube_scene
   ex = primitives.make_execute(layout)
@@ -134,6 +217,8 @@ def test_primitive_config_validation():
   cfg = primitives.PrimitiveConfig(grasp_steps=(10, 10, 10, 10),
                                    push_steps=(10, 20, 10, 5))
   assert cfg.num_steps == 45
+  with pytest.raises(ValueError, match="max_press_depth"):
+    primitives.PrimitiveConfig(max_press_depth=0.0)
   assert cfg.boundaries(cfg.grasp_steps) == (0, 10, 20, 30, 45)
 
 

@@ -178,6 +178,7 @@ class PushGraspEnv:
     self._render = heightmap_lib.make_renderer(config.scene.object_pool,
                                                config.heightmap)
     self._execute = primitives_lib.make_execute(self.layout, config.primitives)
+    self._pad_samples = _pad_footprint_samples(config)
     self.heightmap_size = config.heightmap_size
     self.num_rotations = int(config.num_rotations)
     self.num_slots = self.layout.num_slots
@@ -286,6 +287,27 @@ class PushGraspEnv:
                   grasp_z, push_z)
     return jnp.stack([x, y, z]).astype(jnp.float32)
 
+  def pad_floor(self, obs: Observation, action: Action) -> jax.Array:
+    """Highest heightmap surface under a grasp's two open pads (world z).
+
+    The grasp stops its pads above it (`PrimitiveConfig.pad_clearance`), so a
+    grasp whose jaws would land on a neighbour closes above it (and usually
+    misses) instead of pressing the neighbour into the table.
+    """
+    res = self.heightmap_size
+    row = jnp.clip(jnp.asarray(action.row, jnp.int32), 0, res - 1)
+    col = jnp.clip(jnp.asarray(action.col, jnp.int32), 0, res - 1)
+    x, y = heightmap_lib.pixel_to_world(row, col, self.config.heightmap)
+    angle = (jnp.asarray(action.rotation, jnp.float32)
+             * (2 * jnp.pi / self.num_rotations))
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    u, v = self._pad_samples  # along the jaw axis / across it (tool frame)
+    px, py = x + u * c + v * s, y + u * s - v * c
+    prow, pcol = heightmap_lib.world_to_pixel(px, py, self.config.heightmap)
+    inside = (prow >= 0) & (prow < res) & (pcol >= 0) & (pcol < res)
+    surface = obs.depth[jnp.clip(prow, 0, res - 1), jnp.clip(pcol, 0, res - 1)]
+    return jnp.max(jnp.where(inside, surface, 0.0))
+
   def step(self, state: EnvState, action: Action, rng: jax.Array = None,
            reward_weights: rewards_lib.RewardWeights | None = None) -> EnvState:
     """Executes one primitive by physics and returns the next state."""
@@ -297,7 +319,8 @@ class PushGraspEnv:
              * (2 * jnp.pi / self.num_rotations))
     position = self.action_position(state.obs, action)
     data, outcome = self._execute(self.mjx_model, state.data, action.primitive,
-                                  position, angle)
+                                  position, angle,
+                                  self.pad_floor(state.obs, action))
     data, active = self._park_outside(data, state.active)
     target_grasped = outcome.grasp_success & (outcome.lifted_slot
                                               == state.target_slot)
@@ -343,6 +366,20 @@ class PushGraspEnv:
 def _margin_pixels(config: EnvConfig) -> float:
   """`push_surface_margin` in heightmap pixels."""
   return config.push_surface_margin / config.heightmap.pixel_size
+
+
+def _pad_footprint_samples(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+  """Tool-frame (u, v) points covering both open pads, at most a heightmap
+  pixel apart (u along the jaw axis, v across it)."""
+  g = config.scene.robot.gripper
+  px = config.heightmap.pixel_size
+  def axis(lo, hi):
+    return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / px)) + 1))
+  u = axis(g.max_half_opening, g.max_half_opening + 2 * g.pad_half_thickness)
+  u = np.concatenate([u, -u])
+  v = axis(-g.pad_half_width, g.pad_half_width)
+  uu, vv = np.meshgrid(u, v, indexing="ij")
+  return (uu.ravel().astype(np.float32), vv.ravel().astype(np.float32))
 
 
 def _finite(data: mjx.Data) -> jax.Array:

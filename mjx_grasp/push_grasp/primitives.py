@@ -22,8 +22,15 @@ grasp is parked afterwards (it "leaves the workspace", as in VPG), when
 ``PrimitiveConfig.return_home`` is on.
 
 Grasp: descend from ``approach_height`` above to ``grasp_depth`` below the local
-surface (clamped so the pads stay above the table), close (force-limited), lift
-by ``lift_height``, hold. Success = the gap between the pads stays above
+surface (clamped so the pads stay above the table, and so the open pads stop
+``pad_clearance`` above the highest surface under them, ``pad_floor``), close
+(force-limited), lift by ``lift_height``, hold. Without the pad floor, pads that
+land on a neighbour's top stop there while the arm servo, still commanded
+centimetres lower, presses ~100 N into a 75 g block until a solver step lets it
+tunnel and fly (docs/results/fling_probe_2026-12-17). ``max_press_depth`` is
+the safety net for what the heightmap misses: the tool is never commanded more
+than that below where it is, so an unforeseen contact is pressed with tens of
+newtons, not hundreds. Success = the gap between the pads stays above
 ``closed_gap`` (not fully closed) AND some slot rose by more than
 ``lift_fraction * lift_height``; the slot that rose most is ``lifted_slot``.
 
@@ -68,6 +75,12 @@ class PrimitiveConfig:
     push_clearance: pad bottom height above the local surface during a push.
     push_min_height: lowest tool height for a push.
     push_lift: how far the tool rises after a push.
+    pad_clearance: a grasp's open pads are sent this far above ``pad_floor``,
+      the highest surface under them: 5 mm of margin plus the ~6 mm the
+      velocity feed-forward overshoots the end of a 15 cm descent.
+    max_press_depth: the tool is never commanded more than this below its
+      current height (caps how hard the arm presses on what it lands on; the
+      feed-forward servo tracks free motion well inside it).
     grasp_steps: (descend, close, lift, hold) physics steps.
     push_steps: (descend, push, lift, hold) physics steps. The shorter
       primitive's last segment is extended so both have the same length.
@@ -86,6 +99,8 @@ class PrimitiveConfig:
   push_clearance: float = 0.005
   push_min_height: float = 0.018
   push_lift: float = 0.03
+  pad_clearance: float = 0.011
+  max_press_depth: float = 0.005
   grasp_steps: tuple[int, int, int, int] = (110, 50, 110, 30)
   push_steps: tuple[int, int, int, int] = (110, 150, 30, 10)
   return_home: bool = True
@@ -101,6 +116,9 @@ class PrimitiveConfig:
       raise ValueError("PrimitiveConfig.lift_fraction must be in (0, 1)")
     if self.approach_height <= 0 or self.lift_height <= 0:
       raise ValueError("PrimitiveConfig heights must be > 0")
+    if self.max_press_depth <= 0 or self.pad_clearance < 0:
+      raise ValueError("PrimitiveConfig.max_press_depth must be > 0 and "
+                       "pad_clearance >= 0")
 
   @property
   def num_steps(self) -> int:
@@ -150,10 +168,13 @@ def _smooth(s):
 
 
 def _action_points(layout: scene.SceneLayout, cfg: PrimitiveConfig,
-                   position: jax.Array) -> tuple[jax.Array, jax.Array]:
+                   position: jax.Array, pad_floor: jax.Array
+                   ) -> tuple[jax.Array, jax.Array]:
   """Tool points where the grasp closes / the push starts."""
   x, y, surface = position[0], position[1], position[2]
   gz = jnp.maximum(surface - cfg.grasp_depth, cfg.grasp_min_height)
+  # The tool point is the pads' centre: their bottoms are pad_half_height lower.
+  gz = jnp.maximum(gz, pad_floor + cfg.pad_clearance + layout.pad_half_height)
   # The pad bottoms ride push_clearance above the local surface (or table).
   pz = jnp.maximum(
       jnp.maximum(surface, 0.0) + cfg.push_clearance + layout.pad_half_height,
@@ -161,9 +182,13 @@ def _action_points(layout: scene.SceneLayout, cfg: PrimitiveConfig,
   return jnp.stack([x, y, gz]), jnp.stack([x, y, pz])
 
 
+Record = Callable[[mjx.Data, jax.Array], object]
+
+
 def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
             cfg: PrimitiveConfig, data: mjx.Data, primitive_id: jax.Array,
-            position: jax.Array, angle: jax.Array
+            position: jax.Array, angle: jax.Array,
+            pad_floor: jax.Array | None = None
             ) -> tuple[mjx.Data, PrimitiveOutcome]:
   """Runs one push or grasp by physics (one scene; vmap for batches).
 
@@ -176,9 +201,28 @@ def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
     position: (3,) [x, y, local surface height] in world metres.
     angle: push: direction of motion; grasp: jaw closing axis (rad, world x-y
       plane, from +x towards +y).
+    pad_floor: highest surface (world z, m) under a grasp's open pads, e.g.
+      `PushGraspEnv.pad_floor`; None = the table.
 
   Returns:
     (data after the primitive, PrimitiveOutcome).
+  """
+  data, outcome, _ = execute_recorded(mjx_model, layout, cfg, data,
+                                      primitive_id, position, angle,
+                                      pad_floor, record=None)
+  return data, outcome
+
+
+def execute_recorded(mjx_model: mjx.Model, layout: scene.SceneLayout,
+                     cfg: PrimitiveConfig, data: mjx.Data,
+                     primitive_id: jax.Array, position: jax.Array,
+                     angle: jax.Array, pad_floor: jax.Array | None,
+                     record: Record | None):
+  """`execute`, also returning ``record(data, command)`` after every physics
+  step, stacked along a leading step axis (None if ``record`` is None).
+
+  ``command`` is the (3,) tool point commanded that step. Probes and figures
+  use this to see inside a primitive without copying its control loop.
   """
   position = jnp.asarray(position, jnp.float32)
   if position.shape != (3,):
@@ -187,7 +231,10 @@ def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
   angle = jnp.asarray(angle, jnp.float32)
   is_grasp = jnp.asarray(primitive_id) == GRASP
   dtype = data.qpos.dtype
-  g_pt, p_pt = _action_points(layout, cfg, position)
+  if pad_floor is None:
+    pad_floor = 0.0
+  pad_floor = jnp.asarray(pad_floor, jnp.float32)
+  g_pt, p_pt = _action_points(layout, cfg, position, pad_floor)
   up = jnp.array([0.0, 0.0, 1.0])
   g_way = jnp.stack([g_pt + cfg.approach_height * up, g_pt, g_pt,
                      g_pt + cfg.lift_height * up,
@@ -237,19 +284,28 @@ def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
   lead = kv / kp
   dt = mjx_model.opt.timestep
 
+  def tool_height(q):
+    return ik.forward_kinematics(q, layout.tool_length)[2, 3] + base[2]
+
   def body(carry, t):
     d, q_prev, ok_all = carry
     point, finger_cmd = target(t + 1.0)
+    # Never command the tool more than max_press_depth below where it is:
+    # where the path is blocked, the arm presses gently instead of hard.
+    floor = tool_height(d.qpos[arm_q]) - cfg.max_press_depth
+    point = point.at[2].set(jnp.maximum(point[2], floor))
     q_des, ok = solve(point, q_prev)
     qd_des = (q_des - q_prev) / dt
     ctrl = d.ctrl.at[arm_u].set((q_des + lead * qd_des).astype(dtype))
     ctrl = ctrl.at[fin_u].set(finger_cmd)
     d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
     d = scene.limit_velocities(layout, d)
-    return (d, q_des, ok_all & ok), None
+    trace = None if record is None else record(d, point)
+    return (d, q_des, ok_all & ok), trace
 
   steps = jnp.arange(cfg.num_steps, dtype=jnp.float32)
-  (data, _, ik_ok), _ = jax.lax.scan(body, (data, q_start, ok_start), steps)
+  (data, _, ik_ok), trace = jax.lax.scan(body, (data, q_start, ok_start),
+                                         steps)
 
   pos1, _ = scene.object_poses(layout, data)
   rise = pos1[:, 2] - pos0[:, 2]
@@ -279,16 +335,17 @@ def execute(mjx_model: mjx.Model, layout: scene.SceneLayout,
     data = scene.park_object(layout, data,
                              jnp.where(success, lifted_slot, -1))
     data = scene.home_arm(layout, data)
-  return data, outcome
+  return data, outcome, trace
 
 
 def make_execute(layout: scene.SceneLayout,
                  cfg: PrimitiveConfig = PrimitiveConfig()) -> Callable:
-  """``execute(mjx_model, data, primitive_id, position, angle)`` bound to a
-  layout and config (static), ready for `jax.vmap` / `jax.jit`."""
+  """``execute(mjx_model, data, primitive_id, position, angle[, pad_floor])``
+  bound to a layout and config (static), ready for `jax.vmap` / `jax.jit`."""
   return functools.partial(_bound_execute, layout, cfg)
 
 
 def _bound_execute(layout, cfg, mjx_model, data, primitive_id, position,
-                   angle):
-  return execute(mjx_model, layout, cfg, data, primitive_id, position, angle)
+                   angle, pad_floor=None):
+  return execute(mjx_model, layout, cfg, data, primitive_id, position, angle,
+                 pad_floor)
