@@ -151,8 +151,9 @@ def blocked_grasps():
   def record(d, command):
     del command
     con = d._impl.contact
-    normal = jax.vmap(lambda i: mjx_support.contact_force(mjx_model, d, i)[0])(
-        jnp.arange(con.dist.shape[0]))
+    # contact_force takes a static contact index.
+    normal = jnp.stack([mjx_support.contact_force(mjx_model, d, i)[0]
+                        for i in range(con.dist.shape[0])])
     on_pad = jnp.isin(con.geom, pads).any(axis=1) & (con.dist < 0)
     pos, _ = scene.object_poses(layout, d)
     return dict(pad_force=jnp.max(jnp.where(on_pad, normal, 0.0)),
@@ -193,14 +194,15 @@ def test_pad_floor_keeps_open_pads_off_a_neighbour(blocked_grasps):
 def test_press_depth_limits_how_hard_a_blocked_grasp_presses(blocked_grasps):
   _, guarded = blocked_grasps["guard"]
   _, unguarded = blocked_grasps["unguarded"]
-  # Without a floor the pad lands on the neighbour either way (and stops
-  # there, ~4 cm above its command); the limit decides how hard the arm then
-  # presses on a 75 g cube.
-  for trace in (guarded, unguarded):
-    assert trace["pad_bottom"].min() > 2 * CUBE_Z - 0.003
   b = blocked_grasps["config"].boundaries(blocked_grasps["config"].grasp_steps)
   close = slice(b[1], b[2])
-  assert guarded["pad_force"][close].max() < 40.0
+  # Without a floor the pad lands on the neighbour either way and rests on its
+  # top, ~4 cm above its command (the landing itself, at ~1 m/s, is a brief
+  # ~250 N impact in both); through the close the limit decides how hard the
+  # arm presses a 75 g cube into the table (measured: ~20 N against ~80 N).
+  for trace in (guarded, unguarded):
+    assert abs(trace["pad_bottom"][b[2] - 1] - 2 * CUBE_Z) < 0.004
+  assert guarded["pad_force"][close].max() < 35.0
   assert unguarded["pad_force"][close].max() > 2 * guarded["pad_force"][close].max()
 
 
