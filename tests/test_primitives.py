@@ -206,6 +206,20 @@ def test_press_depth_limits_how_hard_a_blocked_grasp_presses(blocked_grasps):
   assert unguarded["pad_force"][close].max() > 2 * guarded["pad_force"][close].max()
 
 
+def test_grasp_height_clears_objects_under_the_pads_not_the_table(cube_scene):
+  _, _, layout, _ = cube_scene
+  cfg = primitives.PrimitiveConfig()
+  def grasp_z(surface, pad_floor):
+    point, _ = primitives._action_points(layout, cfg, jnp.array([0.0, 0.0, surface]), jnp.float32(pad_floor))
+    return float(point[2])
+  # Over bare table: grasp_depth below the surface, clamped at grasp_min_height.
+  assert grasp_z(0.05, 0.0) == pytest.approx(cfg.grasp_min_height)
+  assert grasp_z(0.10, 0.0) == pytest.approx(0.10 - cfg.grasp_depth)
+  # A 5 cm neighbour under a pad lifts the pads' bottoms pad_clearance above it.
+  bottom = grasp_z(0.05, 0.05) - layout.pad_half_height
+  assert bottom == pytest.approx(0.05 + cfg.pad_clearance)
+
+
 def test_execute_rejects_bad_position(cube_scene):
   _, _, layout, mjx_model = cube_scene
   ex = primitives.make_execute(layout)

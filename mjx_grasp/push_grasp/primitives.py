@@ -54,6 +54,8 @@ from mujoco import mjx
 from mjx_grasp.push_grasp import ik, scene
 
 PUSH, GRASP = 0, 1
+# Pad floors below this (m) are the table: every object stands >= 25 mm tall.
+_TABLE_SURFACE = 0.005
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +78,8 @@ class PrimitiveConfig:
     push_min_height: lowest tool height for a push.
     push_lift: how far the tool rises after a push.
     pad_clearance: a grasp's open pads are sent this far above ``pad_floor``,
-      the highest surface under them: 5 mm of margin plus the ~6 mm the
+      the highest surface under them, when that is an object (over bare
+      table ``grasp_min_height`` applies): 5 mm of margin plus the ~6 mm the
       velocity feed-forward overshoots the end of a 15 cm descent.
     max_press_depth: the tool is never commanded more than this below its
       current height (caps how hard the arm presses on what it lands on; the
@@ -174,7 +177,10 @@ def _action_points(layout: scene.SceneLayout, cfg: PrimitiveConfig,
   x, y, surface = position[0], position[1], position[2]
   gz = jnp.maximum(surface - cfg.grasp_depth, cfg.grasp_min_height)
   # The tool point is the pads' centre: their bottoms are pad_half_height lower.
-  gz = jnp.maximum(gz, pad_floor + cfg.pad_clearance + layout.pad_half_height)
+  # A floor at table height is grasp_min_height's business (the table is
+  # static: touching it costs nothing), so only an object under a pad counts.
+  above_object = pad_floor + cfg.pad_clearance + layout.pad_half_height
+  gz = jnp.where(pad_floor > _TABLE_SURFACE, jnp.maximum(gz, above_object), gz)
   # The pad bottoms ride push_clearance above the local surface (or table).
   pz = jnp.maximum(
       jnp.maximum(surface, 0.0) + cfg.push_clearance + layout.pad_half_height,
