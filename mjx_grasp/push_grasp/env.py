@@ -369,11 +369,25 @@ def _margin_pixels(config: EnvConfig) -> float:
 
 
 def _pad_footprint_samples(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
-  """Tool-frame (u, v) points covering both open pads, at most a heightmap
-  pixel apart (u along the jaw axis, v across it)."""
+  """Tool-frame (u, v) points over both open pads (u along the jaw axis, v
+  across it), at most a heightmap pixel apart.
+
+  A point reads the pixel containing it, whose centre (where the heightmap
+  was cast) can be half a pixel diagonal, px / sqrt(2), away; so the points
+  keep that far inside the pad, and every pixel read has its centre on the
+  pad. Without the inset, at 64 x 64 (7 mm pixels) grasps whose pads clear
+  the target by a few mm read the target's top and closed above it. The cost
+  is the other way round: an obstacle under less than that of the pad's edge
+  is missed, and the press limit (`PrimitiveConfig.max_press_depth`) is what
+  acts there.
+  """
   g = config.scene.robot.gripper
   px = config.heightmap.pixel_size
+  inset = px / np.sqrt(2.0)
   def axis(lo, hi):
+    lo, hi = lo + inset, hi - inset
+    if hi <= lo:  # pad thinner than two insets: its centre line
+      return np.array([(lo + hi) / 2])
     return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / px)) + 1))
   u = axis(g.max_half_opening, g.max_half_opening + 2 * g.pad_half_thickness)
   u = np.concatenate([u, -u])
