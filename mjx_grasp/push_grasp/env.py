@@ -272,12 +272,22 @@ class PushGraspEnv:
 
   # -- step ----------------------------------------------------------------
 
-  def action_position(self, obs: Observation, action: Action) -> jax.Array:
-    """World [x, y, local surface z] of an action's pixel."""
+  def _action_pixel(self, action: Action):
+    """(row, col) of an action's pixel, clipped to the map, and its world x, y."""
     res = self.heightmap_size
     row = jnp.clip(jnp.asarray(action.row, jnp.int32), 0, res - 1)
     col = jnp.clip(jnp.asarray(action.col, jnp.int32), 0, res - 1)
     x, y = heightmap_lib.pixel_to_world(row, col, self.config.heightmap)
+    return row, col, x, y
+
+  def action_angle(self, action: Action) -> jax.Array:
+    """Push direction / jaw closing axis of an action's rotation (rad)."""
+    return (jnp.asarray(action.rotation, jnp.float32)
+            * (2 * jnp.pi / self.num_rotations))
+
+  def action_position(self, obs: Observation, action: Action) -> jax.Array:
+    """World [x, y, local surface z] of an action's pixel."""
+    row, col, x, y = self._action_pixel(action)
     grasp_z = obs.depth[row, col]
     r = int(np.ceil(_margin_pixels(self.config)))
     padded = jnp.pad(obs.depth, r)
@@ -295,11 +305,8 @@ class PushGraspEnv:
     misses) instead of pressing the neighbour into the table.
     """
     res = self.heightmap_size
-    row = jnp.clip(jnp.asarray(action.row, jnp.int32), 0, res - 1)
-    col = jnp.clip(jnp.asarray(action.col, jnp.int32), 0, res - 1)
-    x, y = heightmap_lib.pixel_to_world(row, col, self.config.heightmap)
-    angle = (jnp.asarray(action.rotation, jnp.float32)
-             * (2 * jnp.pi / self.num_rotations))
+    _, _, x, y = self._action_pixel(action)
+    angle = self.action_angle(action)
     c, s = jnp.cos(angle), jnp.sin(angle)
     u, v = self._pad_samples  # along the jaw axis / across it (tool frame)
     px, py = x + u * c + v * s, y + u * s - v * c
@@ -315,11 +322,9 @@ class PushGraspEnv:
     if reward_weights is None:
       reward_weights = self.default_reward_weights()
     cfg = self.config
-    angle = (jnp.asarray(action.rotation, jnp.float32)
-             * (2 * jnp.pi / self.num_rotations))
     position = self.action_position(state.obs, action)
     data, outcome = self._execute(self.mjx_model, state.data, action.primitive,
-                                  position, angle,
+                                  position, self.action_angle(action),
                                   self.pad_floor(state.obs, action))
     data, active = self._park_outside(data, state.active)
     target_grasped = outcome.grasp_success & (outcome.lifted_slot

@@ -54,7 +54,7 @@ def policy_step(state):
   a = eval_lib.greedy_actions(qp, qg, bool(cfg.train.grasping_only), env.Action)
   position = jax.vmap(env.action_position)(o, a)
   floor = jax.vmap(env.pad_floor)(o, a)
-  angle = a.rotation.astype(jnp.float32) * (2 * jnp.pi / env.num_rotations)
+  angle = jax.vmap(env.action_angle)(a)
   replay = lambda d, k, p, r, f: P.execute_recorded(env.mjx_model, lay, prims, d, k, p, r, None if no_floor else f, record)
   _, outcome, tr = jax.vmap(replay)(state.data, a.primitive, position, angle, floor)
   nxt = jax.vmap(env.step, in_axes=(0, 0, None, None))(state, a, None, env.default_reward_weights())
