@@ -143,7 +143,8 @@ def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int,
   env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, max_actions=max(env_cfg.max_actions, max_actions)))
   if network_apply is None:
     network_apply = make_q_network(train_cfg.network, env.heightmap_size).apply
-  ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(train_cfg.grasping_only))
+  ecfg = eval_lib.EvalConfig(max_actions=max_actions, grasping_only=bool(train_cfg.grasping_only),
+                             avoid_repeats=bool(train_cfg.avoid_repeats), repeat_radius=float(train_cfg.repeat_radius))
   evaluate = jax.jit(eval_lib.make_scenario_evaluator(env, network_apply, ecfg), static_argnums=(7,))
   return evaluate, slots, ecfg
 

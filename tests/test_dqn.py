@@ -234,6 +234,25 @@ def test_frozen_policy_chunk_keeps_parameters_and_explores_as_told(toy):
   assert float(np.mean(metrics["push_ratio"])) > 0.0  # epsilon 1: random primitives, some pushes
 
 
+def test_a_frozen_greedy_trainer_does_not_repeat_an_action_that_changed_nothing(toy):
+  # The toy world's fresh Q-network grasps at pixels that mostly hit the bare table (no change), so a greedy
+  # policy that learns nothing would repeat them; here every chosen action differs from the unchanged tries.
+  _, env, trainer, hp = toy
+  frozen = dqn.frozen_policy_hparams(hp, 0.0)
+  state = trainer.init(jax.random.PRNGKey(5), hp)
+  checked = 0
+  for _ in range(4):
+    state, _ = trainer.run_chunk(state, frozen)
+    recent, action = jax.device_get((state.recent, state.action))
+    for b in range(trainer.config.num_scenes):
+      for k in range(int(recent.unchanged[b])):
+        same = (recent.primitive[b, k] == action.primitive[b]) & (recent.rotation[b, k] == action.rotation[b])
+        near = (recent.row[b, k] - action.row[b]) ** 2 + (recent.col[b, k] - action.col[b]) ** 2 <= 1
+        assert not (same and near), (b, k)
+        checked += 1
+  assert checked > 0  # some scenes were left unchanged, so the rule was exercised
+
+
 def test_learner_microbatches_and_chunked_acting_give_the_same_run(toy):
   cfg, env, trainer, hp = toy
   # 2 new + 2 replayed samples per update in microbatches of 3 (one padded), acting one scene per network call.

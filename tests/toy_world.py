@@ -67,6 +67,7 @@ class ToyWorld:
   def __init__(self, cfg: ToyConfig = ToyConfig()):
     self.cfg = cfg
     self.heightmap_size = cfg.size
+    self.pixel_size = 0.01  # metres per pixel (a 16 cm table at the default size)
     self.num_rotations = 16
 
   def default_reward_weights(self):

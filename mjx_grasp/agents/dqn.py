@@ -45,6 +45,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_grasp.agents import replay as replay_lib
+from mjx_grasp.agents import repeats
 from networks import chunks
 
 TARGET_NETWORK_KINDS = ("none", "polyak", "periodic")
@@ -78,6 +79,12 @@ class TrainConfig:
       offending scene is still recorded (``experiments.train`` saves it).
     grasping_only: never push (the Grasping-only baseline).
     symmetric_grasp_label: also train grasp rotation k + R/2 (VPG).
+    avoid_repeats: the greedy choice skips actions that changed nothing on the scene since they were taken
+      (``mjx_grasp.agents.repeats``): the same primitive and rotation within ``repeat_radius`` metres of a tried
+      pixel. It matters most for a frozen policy (evaluation), which would otherwise repeat a failed grasp until
+      the world's ``max_no_change`` ends the episode; it applies in training too, so that train and evaluation
+      choose the same way. Exploratory (random) actions and the bootstrap targets are unaffected.
+    repeat_radius: radius (m) of an excluded neighbourhood (0: only the tried pixel).
     reset_fraction: in (0, 1]; K = reset_fraction * B (rounded up to a multiple of the device count) fresh
       scenes are dropped and settled per round of the auto-reset. A reset (drop + settle) costs about as much
       physics as a primitive, and only the scenes whose episode ended need one: the i-th done scene takes the
@@ -102,6 +109,8 @@ class TrainConfig:
   phases: tuple[tuple[int, int], ...] = ((0, 3), (1250, 7))
   grasping_only: bool = False
   symmetric_grasp_label: bool = True
+  avoid_repeats: bool = True
+  repeat_radius: float = 0.01
   stop_on_physics_failure: bool = True
   reset_fraction: float = 1.0
   learner_microbatch: int = 0
@@ -119,6 +128,8 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
     value = getattr(config, name)
     if not isinstance(value, (int, np.integer)) or value < 1:
       raise ValueError(f"{name} must be a positive int, got {value!r}")
+  if not config.repeat_radius >= 0:
+    raise ValueError(f"repeat_radius must be >= 0 metres, got {config.repeat_radius!r}")
   if config.replay_batch < 0:
     raise ValueError(f"replay_batch must be >= 0, got {config.replay_batch}")
   if config.num_scenes % device_count:
@@ -245,6 +256,7 @@ class RunnerState:
   replay: replay_lib.ReplayState
   action: Any  # the env's Action, batched: chosen for env_state.obs
   action_value: jax.Array  # (B,) Q of that action when it was chosen
+  recent: repeats.RecentActions  # the last actions per scene, for ``avoid_repeats``
   rng: jax.Array
   iteration: jax.Array
   failure: Failure
@@ -407,6 +419,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
 
     network = make_q_network(config.network, env.heightmap_size)
   action_cls = _default_action_cls(env)
+  repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
   mesh = scene_mesh()
   B = config.num_scenes
   M = config.replay_batch
@@ -422,19 +435,24 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     """Both maps, all rotations: (q_push, q_grasp) each (N, R, H, W)."""
     return network.apply(variables(params, net_state), colour, depth, mask)
 
-  def choose(q_push, q_grasp, rng, epsilon):
-    """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q)."""
+  def choose(q_push, q_grasp, rng, epsilon, recent):
+    """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q).
+
+    The greedy choice skips repeats (``avoid_repeats``); ``value`` and ``max_q`` are the unmasked maps'."""
     n = q_push.shape[0]
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
-    best_p, best_g = jnp.max(flat_p, -1), jnp.max(flat_g, -1)
+    max_q = jnp.max(flat_g, -1) if config.grasping_only else jnp.maximum(jnp.max(flat_p, -1), jnp.max(flat_g, -1))
+    if config.avoid_repeats:
+      choice_p, choice_g = repeats.masked_for_choice(q_push, q_grasp, recent, repeat_radius_px)
+      choice_p, choice_g = choice_p.reshape(n, -1), choice_g.reshape(n, -1)
+    else:
+      choice_p, choice_g = flat_p, flat_g
     if config.grasping_only:
       greedy_prim = jnp.ones((n,), jnp.int32)
-      max_q = best_g
     else:
-      greedy_prim = (best_g >= best_p).astype(jnp.int32)
-      max_q = jnp.maximum(best_p, best_g)
-    greedy_idx = jnp.where(greedy_prim == 1, jnp.argmax(flat_g, -1), jnp.argmax(flat_p, -1)).astype(jnp.int32)
+      greedy_prim = (jnp.max(choice_g, -1) >= jnp.max(choice_p, -1)).astype(jnp.int32)
+    greedy_idx = jnp.where(greedy_prim == 1, jnp.argmax(choice_g, -1), jnp.argmax(choice_p, -1)).astype(jnp.int32)
     k_e, k_p, k_i = jax.random.split(rng, 3)
     if config.grasping_only:
       rand_prim = jnp.ones((n,), jnp.int32)
@@ -533,7 +551,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     env_state = reset_batch(k_reset, jnp.int32(0))
     colour, depth, mask = obs_arrays(env_state.obs)
     qp, qg = q_maps(params, net_state, colour, depth, mask)
-    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)))
+    recent = repeats.init(B)
+    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), recent)
     one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
     example = replay_lib.Transition(
         obs_tm1=one_obs, primitive=jnp.int32(0), rotation=jnp.int32(0), row=jnp.int32(0), col=jnp.int32(0),
@@ -546,7 +565,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     params = _constrain_replicated(params, mesh)
     return RunnerState(
         params=params, net_state=net_state, opt_state=opt_state, target_params=params, env_state=env_state,
-        replay=replay_lib.init(example, rcfg), action=action, action_value=value, rng=rng,
+        replay=replay_lib.init(example, rcfg), action=action, action_value=value, recent=recent, rng=rng,
         iteration=jnp.int32(0), failure=failure,
     )
 
@@ -572,6 +591,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         info = state.info
         obs_t = state.obs
       eps = epsilon_at(hparams, t + 1)
+      recent = repeats.remember(rs.recent, action, info, done)
       physics_ok = jnp.asarray(info["physics_ok"]).astype(bool)
       metrics = {
           "epsilon": eps,
@@ -594,14 +614,14 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
           / jnp.maximum(jnp.sum(done.astype(jnp.float32)), 1.0),
       )
       if not learn:
-        rs = rs.replace(env_state=next_state, rng=rng, iteration=t + 1)
+        rs = rs.replace(env_state=next_state, recent=recent, rng=rng, iteration=t + 1)
         metrics.update(loss=jnp.float32(0.0), td_abs=jnp.float32(0.0), label=jnp.float32(0.0))
         return rs, metrics
 
       # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions.
       colour_n, depth_n, mask_n = obs_arrays(next_state.obs)
       qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
-      next_action, next_value, max_q = choose(qp, qg, k_act, eps)
+      next_action, next_value, max_q = choose(qp, qg, k_act, eps, recent)
       if config.target_network != "none":
         tqp, tqg = q_maps(rs.target_params, rs.net_state, colour_n, depth_n, mask_n)
         max_q = jnp.max(tqg.reshape(B, -1), -1)
@@ -679,7 +699,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       metrics.update(loss=loss, td_abs=jnp.mean(surprise[:B]), label=jnp.mean(y_new))
       rs = RunnerState(
           params=params, net_state=net_state, opt_state=opt_state, target_params=target_params,
-          env_state=next_state, replay=replay, action=next_action, action_value=next_value, rng=rng,
+          env_state=next_state, replay=replay, action=next_action, action_value=next_value, recent=recent, rng=rng,
           iteration=t + 1, failure=failure,
       )
       return rs, metrics

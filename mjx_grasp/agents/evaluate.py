@@ -22,6 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_grasp.agents import repeats
+
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
@@ -33,6 +35,10 @@ class EvalConfig:
     position_jitter: std of the per-trial shift of every object (m).
     yaw_jitter: std of the per-trial rotation of every object about z (rad).
     grasping_only: the policy never pushes (the Grasping-only baseline).
+    avoid_repeats: skip actions that changed nothing on the scene since they were taken (the trainer's
+      ``TrainConfig.avoid_repeats``, ``mjx_grasp.agents.repeats``); without it a greedy policy whose best grasp
+      fails without moving anything repeats it until the world's ``max_no_change`` ends the trial.
+    repeat_radius: radius (m) of an excluded neighbourhood.
   """
 
   max_actions: int = 20
@@ -40,6 +46,8 @@ class EvalConfig:
   position_jitter: float = 0.002
   yaw_jitter: float = 0.02
   grasping_only: bool = False
+  avoid_repeats: bool = True
+  repeat_radius: float = 0.01
 
   def __post_init__(self):
     if self.max_actions < 1:
@@ -48,6 +56,8 @@ class EvalConfig:
       raise ValueError(f"success_within must be >= 1, got {self.success_within}")
     if self.position_jitter < 0 or self.yaw_jitter < 0:
       raise ValueError("position_jitter and yaw_jitter must be >= 0")
+    if not self.repeat_radius >= 0:
+      raise ValueError(f"repeat_radius must be >= 0 metres, got {self.repeat_radius!r}")
 
 
 # Why a trial ended (``end_reason``), first match in this order. "action limit" = still running after the
@@ -126,6 +136,7 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     into ``END_REASONS``).
   """
   action_cls = env.Action
+  repeat_radius_px = cfg.repeat_radius / float(env.pixel_size)
 
   def evaluate(policy_params, rng, slot_pos, slot_quat, slot_rgb, active,
                target_slot, trials: int):
@@ -147,13 +158,16 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     carry0 = dict(state=state, finished=state.done, success=zeros_f,
                   num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
                   grasp_successes=zeros_f, pushes=zeros_f,
-                  physics_ok=jnp.ones((b,), bool), end_reason=ends(state))
+                  physics_ok=jnp.ones((b,), bool), end_reason=ends(state),
+                  recent=repeats.init(b))
 
     def body(carry, t):
       state = carry["state"]
       obs = state.obs
       q_push, q_grasp = q_maps(policy_params, obs.colour, obs.depth,
                                obs.target_mask)
+      if cfg.avoid_repeats:
+        q_push, q_grasp = repeats.masked_for_choice(q_push, q_grasp, carry["recent"], repeat_radius_px)
       action = greedy_actions(q_push, q_grasp, cfg.grasping_only, action_cls)
       stepped = jax.vmap(env.step, in_axes=(0, 0, None, None))(
           state, action, None, env.default_reward_weights())
@@ -177,6 +191,7 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
           pushes=carry["pushes"] + livef * info["push"],
           physics_ok=carry["physics_ok"] & (~live | info["physics_ok"]),
           end_reason=jnp.where(live, ends(stepped), carry["end_reason"]),
+          recent=repeats.remember(carry["recent"], action, info, stepped.done),
       )
       return out, None
 

@@ -180,6 +180,7 @@ class PushGraspEnv:
     self._execute = primitives_lib.make_execute(self.layout, config.primitives)
     self._pad_samples = _pad_footprint_samples(config)
     self.heightmap_size = config.heightmap_size
+    self.pixel_size = float(config.heightmap.pixel_size)  # metres per heightmap pixel
     self.num_rotations = int(config.num_rotations)
     self.num_slots = self.layout.num_slots
 
