@@ -3,8 +3,9 @@
 A frozen greedy Q policy is deterministic: when its best grasp fails without moving anything, the next heightmap
 is the one it just saw, so it picks the same grasp again, until the world ends the episode after
 ``max_no_change`` unchanged actions (VPG: 10). During training the online update lowers the failed pixel's Q value and
-exploration breaks the loop; a policy that no longer learns (evaluation) has neither. VPG's test mode keeps
-back-propagating on failures for this reason. Here the agent instead remembers its last ``K`` actions and, while
+exploration breaks the loop; a policy that no longer learns (evaluation) has neither. (VPG's released code, as
+we remember it and did not re-check, keeps back-propagating during its test runs, which also breaks the loop.)
+Here the agent instead remembers its last ``K`` actions and, while
 the scene has not changed since them, excludes their neighbourhoods from the argmax: the next choice is the best
 action not yet tried on this unchanged scene. It counts the unchanged actions itself, from the world's
 ``info["scene_changed"]``; once an action changes the scene, or the episode ends, nothing is excluded.
