@@ -63,7 +63,7 @@ def remember(recent: RecentActions, action: Any, info: dict, episode_done: jax.A
   return RecentActions(primitive=push(recent.primitive, action.primitive),
                        rotation=push(recent.rotation, action.rotation),
                        row=push(recent.row, action.row), col=push(recent.col, action.col),
-                       unchanged=unchanged.astype(jnp.int32))
+                       unchanged=unchanged)
 
 
 def exclusion_masks(recent: RecentActions, shape: tuple[int, int, int, int], radius_px: float
@@ -72,11 +72,13 @@ def exclusion_masks(recent: RecentActions, shape: tuple[int, int, int, int], rad
   newest ``recent.unchanged`` actions, those tried on the scene as it is now."""
   b, r, h, w = shape
   k = recent.primitive.shape[1]
-  live = (jnp.arange(k)[None, :] < recent.unchanged[:, None]) & (recent.primitive >= 0)  # (B, K)
+  # Entries past ``unchanged`` (older tries, or the -1 of an empty slot) exclude nothing.
+  live = jnp.arange(k)[None, :] < recent.unchanged[:, None]  # (B, K)
   rotations = jnp.arange(r)[None, None, :]
   same_rotation = rotations == recent.rotation[:, :, None]  # (B, K, R)
-  grasp_rotation = same_rotation | (rotations == (recent.rotation[:, :, None] + r // 2) % r) if r % 2 == 0 \
-      else same_rotation
+  grasp_rotation = same_rotation
+  if r % 2 == 0:  # parallel jaws: the grasp at k + R/2 is the same grasp
+    grasp_rotation = grasp_rotation | (rotations == (recent.rotation[:, :, None] + r // 2) % r)
   ys = jnp.arange(h)[None, None, :, None]
   xs = jnp.arange(w)[None, None, None, :]
   near = ((ys - recent.row[:, :, None, None]) ** 2 + (xs - recent.col[:, :, None, None]) ** 2) \
