@@ -45,6 +45,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_grasp.agents import replay as replay_lib
+from mjx_grasp.agents import greedy
 from mjx_grasp.agents import repeats
 from networks import chunks
 
@@ -443,16 +444,10 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
     max_q = jnp.max(flat_g, -1) if config.grasping_only else jnp.maximum(jnp.max(flat_p, -1), jnp.max(flat_g, -1))
+    choice_p, choice_g = q_push, q_grasp
     if config.avoid_repeats:
       choice_p, choice_g = repeats.masked_for_choice(q_push, q_grasp, recent, repeat_radius_px)
-      choice_p, choice_g = choice_p.reshape(n, -1), choice_g.reshape(n, -1)
-    else:
-      choice_p, choice_g = flat_p, flat_g
-    if config.grasping_only:
-      greedy_prim = jnp.ones((n,), jnp.int32)
-    else:
-      greedy_prim = (jnp.max(choice_g, -1) >= jnp.max(choice_p, -1)).astype(jnp.int32)
-    greedy_idx = jnp.where(greedy_prim == 1, jnp.argmax(choice_g, -1), jnp.argmax(choice_p, -1)).astype(jnp.int32)
+    greedy_prim, greedy_idx = greedy.greedy_indices(choice_p, choice_g, config.grasping_only)
     k_e, k_p, k_i = jax.random.split(rng, 3)
     if config.grasping_only:
       rand_prim = jnp.ones((n,), jnp.int32)
@@ -467,11 +462,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         jnp.take_along_axis(flat_g, idx[:, None], -1)[:, 0],
         jnp.take_along_axis(flat_p, idx[:, None], -1)[:, 0],
     )
-    rot, row, col = jnp.unravel_index(idx, (R, H, W))
-    action = action_cls(
-        primitive=prim.astype(jnp.int32), rotation=rot.astype(jnp.int32), row=row.astype(jnp.int32),
-        col=col.astype(jnp.int32),
-    )
+    action = greedy.actions_at(prim, idx, (R, H, W), action_cls)
     return action, value, max_q
 
   def random_actions(rng, n, grasp_only):

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_grasp.agents import repeats
+from mjx_grasp.agents.greedy import greedy_actions
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,21 +78,6 @@ def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
   # The first condition that holds wins (codes 1, 2, ... in END_REASONS' order).
   reason = jnp.select(conditions, [jnp.int32(code) for code in range(1, len(conditions) + 1)], jnp.int32(0))
   return jnp.where(state.done, reason, 0)
-
-
-def greedy_actions(q_push: jax.Array, q_grasp: jax.Array, grasping_only: bool,
-                   action_cls: Any):
-  """argmax over (primitive, rotation, pixel) of (B, R, H, W) Q maps."""
-  b, r, h, w = q_grasp.shape
-  flat_p, flat_g = q_push.reshape(b, -1), q_grasp.reshape(b, -1)
-  if grasping_only:
-    prim = jnp.ones((b,), jnp.int32)
-  else:
-    prim = (flat_g.max(-1) >= flat_p.max(-1)).astype(jnp.int32)
-  idx = jnp.where(prim == 1, flat_g.argmax(-1), flat_p.argmax(-1))
-  rot, row, col = jnp.unravel_index(idx, (r, h, w))
-  i32 = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
-  return action_cls(primitive=prim, rotation=i32(rot), row=i32(row), col=i32(col))
 
 
 def _quat_mul(a, b):
