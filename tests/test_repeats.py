@@ -13,7 +13,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from toy_world import Action  # noqa: E402
 
 from mjx_grasp.agents import repeats  # noqa: E402
-from mjx_grasp.agents.evaluate import greedy_actions  # noqa: E402
+from mjx_grasp.agents.greedy import greedy_actions  # noqa: E402
 
 B, R, H, W = 2, 16, 12, 12
 
