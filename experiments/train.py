@@ -113,7 +113,10 @@ def run(
   state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
   metrics_path = os.path.join(out, METRICS)
   if resume_step is not None:
-    state, _ = ckpt.restore_checkpoint(ckpt_dir, target=state, step=resume_step)
+    state, meta = ckpt.restore_checkpoint(ckpt_dir, target=state, step=resume_step, added_fields=dqn.ADDED_FIELDS)
+    if meta.get("fields_not_in_checkpoint"):
+      log(f"[train] warning: {ckpt_dir} was written before the runner state had "
+          f"{', '.join(meta['fields_not_in_checkpoint'])}: resuming with fresh values for them")
     _truncate_metrics(metrics_path, int(state.iteration))
     log(f"[train] resumed {cfg.name} from {ckpt_dir} at iteration {int(state.iteration)}")
   elif os.path.exists(metrics_path):

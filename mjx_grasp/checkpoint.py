@@ -158,7 +158,27 @@ def _resolve(directory: str, step: int | None) -> str:
   return path
 
 
-def restore_checkpoint(directory: str, target: Any = None, step: int | None = None) -> tuple[Any, dict]:
+def _saved_fields(checkpointer: Any, state_path: str) -> set[str] | None:
+  """Top-level keys of the saved tree (for a dataclass state: its field names), or None where unreadable."""
+  try:
+    tree = checkpointer.metadata(state_path).item_metadata.tree
+    return set(tree.keys())
+  except Exception:  # noqa: BLE001 - an old or odd layout: the plain restore says what is wrong
+    return None
+
+
+def _restore_into(checkpointer: Any, state_path: str, target: Any) -> Any:
+  import jax
+  import jax.numpy as jnp
+
+  ocp = _orbax()
+  abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _without_empty(target))
+  state = checkpointer.restore(state_path, abstract)
+  return jax.tree.map(lambda r, t: jnp.zeros(t.shape, t.dtype) if _is_empty(t) else r, state, target)
+
+
+def restore_checkpoint(directory: str, target: Any = None, step: int | None = None,
+                       added_fields: tuple[str, ...] = ()) -> tuple[Any, dict]:
   """Restores checkpoint ``step`` (default: the latest) from ``directory``.
 
   Args:
@@ -167,6 +187,10 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
       of the saved state; the result then has the same structure (needed to get
       flax.struct dataclasses back). Without it, nested dicts are returned.
     step: which checkpoint; None means the latest.
+    added_fields: fields of ``target`` (a flax.struct dataclass) added to the
+      state since older checkpoints were written. A checkpoint without some of
+      them is restored into the others and keeps ``target``'s values for those;
+      the metadata then lists them under ``"fields_not_in_checkpoint"``.
 
   Returns:
     (state, metadata).
@@ -186,13 +210,16 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
     if target is None:
       state = checkpointer.restore(state_path)
     else:
-      import jax
+      saved = _saved_fields(checkpointer, state_path) if added_fields else None
+      missing = [name for name in added_fields if saved is not None and name not in saved]
+      if missing:
+        import dataclasses
 
-      import jax.numpy as jnp
-
-      abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _without_empty(target))
-      state = checkpointer.restore(state_path, abstract)
-      state = jax.tree.map(lambda r, t: jnp.zeros(t.shape, t.dtype) if _is_empty(t) else r, state, target)
+        older = {f.name: getattr(target, f.name) for f in dataclasses.fields(target) if f.name not in missing}
+        state = target.replace(**_restore_into(checkpointer, state_path, older))
+        metadata = {**metadata, "fields_not_in_checkpoint": missing}
+      else:
+        state = _restore_into(checkpointer, state_path, target)
   except (FileNotFoundError, ValueError, KeyError, TypeError, OSError) as e:
     raise ValueError(
         f"checkpoint {path} could not be restored ({type(e).__name__}: {e}); it is corrupt or was written by a "

@@ -39,6 +39,7 @@ print("RESULT" + json.dumps({
     "params": np.concatenate(params).tolist(),
     "centres": np.asarray(leaf).tolist(),
     "loss": np.asarray(m["loss"]).tolist(),
+    "chunk_compiles": tr.run_chunk._cache_size(),
 }))
 """
 
@@ -55,6 +56,8 @@ def test_sharded_and_unsharded_runs_agree():
   one, four = _run(1), _run(4)
   assert one["devices"] == 1 and four["devices"] == 4
   assert four["shards"] == 4  # the scene batch really is split over the 4 devices
+  # A chunk's output has its input's shardings, so the second chunk reuses the first one's compile.
+  assert one["chunk_compiles"] == 1 and four["chunk_compiles"] == 1
   np.testing.assert_array_equal(one["centres"], four["centres"])  # same scenes, same actions
   np.testing.assert_allclose(one["loss"], four["loss"], rtol=1e-4, atol=1e-6)
   np.testing.assert_allclose(one["params"], four["params"], rtol=1e-4, atol=1e-6)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -128,8 +129,15 @@ def test_time_limit_stops_checkpointed_and_the_same_command_finishes(tmp_path):
     train.run(cfg, out, env=ToyWorld(), log=lambda s: None)
   with open(path, "w") as f:
     json.dump({k: v for k, v in stored.items() if k != "keep_checkpoints"}, f)
+  # ... and a checkpoint written before the runner state had ``recent`` (the no-repeat memory) resumes too.
+  ckpt_dir = os.path.join(out, "checkpoints")
+  old_state, meta = ckpt.restore_checkpoint(ckpt_dir, step=2)
+  assert "recent" in old_state
+  shutil.rmtree(os.path.join(ckpt_dir, "step_00000002"))
+  ckpt.save_checkpoint(ckpt_dir, 2, {k: v for k, v in old_state.items() if k != "recent"}, meta)
   logs = []
   summary = train.run(cfg, out, env=ToyWorld(), log=logs.append)
   assert any("before the settings keep_checkpoints existed" in line for line in logs), logs
+  assert any("before the runner state had recent" in line for line in logs), logs
   assert not summary["stopped_early"] and summary["iterations"] == 8
   assert [json.loads(x)["iteration"] for x in open(os.path.join(out, "metrics.jsonl"))] == list(range(8))

@@ -263,6 +263,11 @@ class RunnerState:
   failure: Failure
 
 
+# RunnerState fields newer than some checkpoints users may hold; a resumed older run starts them from ``init``'s
+# values (for ``recent``: nothing tried yet, exactly what a fresh episode has).
+ADDED_FIELDS = ("recent",)
+
+
 def make_optimizer(hparams: HParams) -> optax.GradientTransformation:
   """SGD with momentum and L2 weight decay added to the gradient (PyTorch's SGD weight_decay, as VPG)."""
   return optax.chain(
@@ -313,6 +318,18 @@ def _constrain_scenes(tree: Any, mesh: Mesh) -> Any:
 def _constrain_replicated(tree: Any, mesh: Mesh) -> Any:
   sharding = NamedSharding(mesh, PartitionSpec())
   return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, sharding), tree)
+
+
+def _constrain_runner_state(rs: "RunnerState", mesh: Mesh) -> "RunnerState":
+  """Pins a runner state's layout: the per-scene fields split over the scenes, the networks' and the optimiser's
+  replicated. A chunk's output then has its input's shardings; left to XLA, a parameter whose length happens to
+  equal the scene count came back split over the scenes, and the next call compiled the chunk again."""
+  replicated = functools.partial(_constrain_replicated, mesh=mesh)
+  scenes = functools.partial(_constrain_scenes, mesh=mesh)
+  return rs.replace(params=replicated(rs.params), net_state=replicated(rs.net_state),
+                    opt_state=replicated(rs.opt_state), target_params=replicated(rs.target_params),
+                    env_state=scenes(rs.env_state), action=scenes(rs.action), action_value=scenes(rs.action_value),
+                    recent=scenes(rs.recent))
 
 
 def _select(tree_true: Any, tree_false: Any, cond: jax.Array) -> Any:
@@ -444,10 +461,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
     max_q = jnp.max(flat_g, -1) if config.grasping_only else jnp.maximum(jnp.max(flat_p, -1), jnp.max(flat_g, -1))
-    choice_p, choice_g = q_push, q_grasp
-    if config.avoid_repeats:
-      choice_p, choice_g = repeats.masked_for_choice(q_push, q_grasp, recent, repeat_radius_px)
-    greedy_prim, greedy_idx = greedy.greedy_indices(choice_p, choice_g, config.grasping_only)
+    exclude = repeats.exclusion_masks(recent, q_grasp.shape, repeat_radius_px) if config.avoid_repeats else None
+    greedy_prim, greedy_idx = greedy.greedy_indices(q_push, q_grasp, config.grasping_only, exclude)
     k_e, k_p, k_i = jax.random.split(rng, 3)
     if config.grasping_only:
       rand_prim = jnp.ones((n,), jnp.int32)
@@ -494,7 +509,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
 
   def label_weights(prim, weight):
     """(N, 2) weights of the executed rotation's label and, for grasps, the opposite one's (VPG)."""
-    second = (prim == 1) & config.symmetric_grasp_label
+    # With an odd number of rotations no rotation is half a turn from another: no twin label.
+    second = (prim == 1) & (config.symmetric_grasp_label and R % 2 == 0)
     return jnp.stack([jnp.ones_like(weight), second.astype(jnp.float32)], axis=1) * weight[:, None]
 
   def loss_fn(params, net_state, colour, depth, mask, prim, rot, row, col, y, weight, delta, normaliser):
@@ -542,7 +558,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     env_state = reset_batch(k_reset, jnp.int32(0))
     colour, depth, mask = obs_arrays(env_state.obs)
     qp, qg = q_maps(params, net_state, colour, depth, mask)
-    recent = repeats.init(B)
+    recent = repeats.init(B, repeats.memory_for(env))
     action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), recent)
     one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
     example = replay_lib.Transition(
@@ -553,12 +569,11 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         failed=jnp.bool_(False), iteration=jnp.int32(-1), scene=jnp.int32(-1), reason=jnp.int32(0),
         env_state=jax.tree.map(lambda x: x[0], env_state), action=jax.tree.map(lambda x: x[0], action),
     )
-    params = _constrain_replicated(params, mesh)
-    return RunnerState(
+    return _constrain_runner_state(RunnerState(
         params=params, net_state=net_state, opt_state=opt_state, target_params=params, env_state=env_state,
         replay=replay_lib.init(example, rcfg), action=action, action_value=value, recent=recent, rng=rng,
         iteration=jnp.int32(0), failure=failure,
-    )
+    ), mesh)
 
   def make_iteration(hparams, simulate=True, learn=True):
     def iteration(rs: RunnerState, _):
@@ -582,7 +597,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         info = state.info
         obs_t = state.obs
       eps = epsilon_at(hparams, t + 1)
-      recent = repeats.remember(rs.recent, action, info, done)
+      # Network only: no action ran, so there is nothing to remember.
+      recent = _constrain_scenes(repeats.remember(rs.recent, action, info, done), mesh) if simulate else rs.recent
       physics_ok = jnp.asarray(info["physics_ok"]).astype(bool)
       metrics = {
           "epsilon": eps,
@@ -698,7 +714,9 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     return iteration
 
   def chunk_impl(rs, hparams, simulate=True, learn=True):
-    return jax.lax.scan(make_iteration(hparams, simulate, learn), rs, None, length=config.iterations_per_chunk)
+    rs, metrics = jax.lax.scan(make_iteration(hparams, simulate, learn), rs, None,
+                               length=config.iterations_per_chunk)
+    return _constrain_runner_state(rs, mesh), metrics
 
   def train(rng, hparams):
     rs = init(rng, hparams)

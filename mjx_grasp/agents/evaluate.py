@@ -145,16 +145,16 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
                   num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
                   grasp_successes=zeros_f, pushes=zeros_f,
                   physics_ok=jnp.ones((b,), bool), end_reason=ends(state),
-                  recent=repeats.init(b))
+                  recent=repeats.init(b, repeats.memory_for(env)))
 
     def body(carry, t):
       state = carry["state"]
       obs = state.obs
       q_push, q_grasp = q_maps(policy_params, obs.colour, obs.depth,
                                obs.target_mask)
-      if cfg.avoid_repeats:
-        q_push, q_grasp = repeats.masked_for_choice(q_push, q_grasp, carry["recent"], repeat_radius_px)
-      action = greedy_actions(q_push, q_grasp, cfg.grasping_only, action_cls)
+      exclude = (repeats.exclusion_masks(carry["recent"], q_grasp.shape, repeat_radius_px) if cfg.avoid_repeats
+                 else None)
+      action = greedy_actions(q_push, q_grasp, cfg.grasping_only, action_cls, exclude)
       stepped = jax.vmap(env.step, in_axes=(0, 0, None, None))(
           state, action, None, env.default_reward_weights())
       live = ~carry["finished"]

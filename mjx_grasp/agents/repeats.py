@@ -24,14 +24,14 @@ import jax.numpy as jnp
 from flax import struct
 
 
-# Actions remembered per scene: the world's default (and VPG's) ``max_no_change``; a scene left unchanged for
-# longer has been reset by the world.
+# Actions remembered per scene in a world without a ``max_no_change`` (see ``memory_for``): VPG's, and our world's
+# default.
 MEMORY = 10
 
 
 @struct.dataclass
 class RecentActions:
-  """The last ``MEMORY`` actions of each of B scenes, newest first ((B, K) int32 each; primitive -1 = none yet),
+  """The last K actions of each of B scenes, newest first ((B, K) int32 each; primitive -1 = none yet),
   and ``unchanged`` (B,): how many of the newest ones left the scene as it was (all of them since the last
   change)."""
 
@@ -40,6 +40,12 @@ class RecentActions:
   row: jax.Array
   col: jax.Array
   unchanged: jax.Array
+
+
+def memory_for(env: Any) -> int:
+  """Actions to remember in ``env``: its ``max_no_change`` (a scene unchanged for longer is reset by the world,
+  and a memory shorter than it would let a frozen policy cycle), else ``MEMORY``."""
+  return int(getattr(getattr(env, "config", None), "max_no_change", MEMORY))
 
 
 def init(batch: int, memory: int = MEMORY) -> RecentActions:
@@ -90,10 +96,3 @@ def exclusion_masks(recent: RecentActions, shape: tuple[int, int, int, int], rad
     return jnp.einsum("bkr,bkhw->brhw", weight.astype(jnp.float32), near) > 0
 
   return mask(0, same_rotation), mask(1, grasp_rotation)
-
-
-def masked_for_choice(q_push: jax.Array, q_grasp: jax.Array, recent: RecentActions, radius_px: float
-                      ) -> tuple[jax.Array, jax.Array]:
-  """Q maps (B, R, H, W) with the repeats set to -inf, to take the argmax of."""
-  push_mask, grasp_mask = exclusion_masks(recent, q_grasp.shape, radius_px)
-  return jnp.where(push_mask, -jnp.inf, q_push), jnp.where(grasp_mask, -jnp.inf, q_grasp)
