@@ -18,6 +18,7 @@ tree is size-limited) never need it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -213,8 +214,6 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
       saved = _saved_fields(checkpointer, state_path) if added_fields else None
       missing = [name for name in added_fields if saved is not None and name not in saved]
       if missing:
-        import dataclasses
-
         older = {f.name: getattr(target, f.name) for f in dataclasses.fields(target) if f.name not in missing}
         state = target.replace(**_restore_into(checkpointer, state_path, older))
         metadata = {**metadata, "fields_not_in_checkpoint": missing}

@@ -31,6 +31,13 @@ def rotation_angles(rotations: jax.Array, num_rotations: int) -> jax.Array:
   return jnp.asarray(rotations, jnp.float32) * (2.0 * math.pi / num_rotations)
 
 
+def half_turn(rotations: jax.Array, num_rotations: int) -> jax.Array:
+  """The rotation index half a turn from each of `rotations`: a parallel-jaw grasp there is the same grasp with its
+  jaws swapped. Exact only for an even `num_rotations` (callers check `num_rotations % 2 == 0`); with an odd one it
+  is the index (R - 1) / 2 steps on, short of half a turn."""
+  return (rotations + num_rotations // 2) % num_rotations
+
+
 def padded_size(size: int, stride: int) -> int:
   """Side of the canvas that holds a `size` x `size` image at any rotation, rounded up to a multiple of `stride`."""
   # The small epsilon keeps exact multiples (e.g. a diagonal of exactly 320) from rounding up a whole stride.

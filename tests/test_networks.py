@@ -121,6 +121,16 @@ def test_rotation_moves_action_direction_to_plus_col():
     assert abs(r - centre) <= 1.0 and abs(c - (centre + 10)) <= 1.0, (k, r, c)
 
 
+def test_half_turn_is_the_opposite_action_direction():
+  for r in (2, 8, 16):
+    k = jnp.arange(r)
+    twin = rotation.half_turn(k, r)
+    angle = rotation.rotation_angles(twin, r) - rotation.rotation_angles(k, r)
+    np.testing.assert_allclose(np.cos(angle), -1.0, atol=1e-6)  # exactly opposite
+    np.testing.assert_array_equal(rotation.half_turn(twin, r), k)  # an involution
+  assert int(rotation.half_turn(jnp.int32(6), 7)) == 2  # odd R: (R - 1) / 2 steps on, the documented fallback
+
+
 def test_rotate_then_unrotate_is_identity_on_central_region():
   n = 40
   p = rotation.padded_size(n, 1)

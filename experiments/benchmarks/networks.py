@@ -93,6 +93,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   import numpy as np
   import optax
 
+  from networks import rotation
   from networks.q_maps import QNetConfig, make_q_network
   from networks.resnet import count_params
 
@@ -135,7 +136,6 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
         result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
 
   # The rotation resampling alone, to show it is cheap next to the trunk.
-  from networks import rotation
   from networks.q_maps import normalise_inputs
 
   def rotate_only(colour, depth, mask):
@@ -157,7 +157,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     rows = jnp.asarray(rng.integers(0, n, b), jnp.int32)
     cols = jnp.asarray(rng.integers(0, n, b), jnp.int32)
     target = jnp.asarray(rng.uniform(0, 1, b), jnp.float32)
-    rotations = jnp.stack([k, (k + r // 2) % r], axis=1)
+    rotations = jnp.stack([k, rotation.half_turn(k, r)], axis=1)
 
     def loss_fn(params, batch_stats):
       vs = {"params": params, **({"batch_stats": batch_stats} if batch_stats is not None else {})}

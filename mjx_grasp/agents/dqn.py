@@ -48,6 +48,7 @@ from mjx_grasp.agents import replay as replay_lib
 from mjx_grasp.agents import greedy
 from mjx_grasp.agents import repeats
 from networks import chunks
+from networks import rotation
 
 TARGET_NETWORK_KINDS = ("none", "polyak", "periodic")
 SCENE_AXIS = "scenes"
@@ -517,7 +518,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     """Huber loss on the executed pixel(s), summed over the batch and divided by ``normaliser`` (the whole update
     batch's label weight, so microbatches add up to the full batch's mean)."""
     n = prim.shape[0]
-    rotations = jnp.stack([rot, (rot + R // 2) % R], axis=1)
+    rotations = jnp.stack([rot, rotation.half_turn(rot, R)], axis=1)
     (qp, qg), new_vars = network.apply_rotations(variables(params, net_state), colour, depth, mask, rotations, True)
     q = jnp.where((prim == 1)[:, None, None, None], qg, qp)  # (N, 2, H, W)
     q_exec = q[jnp.arange(n), :, row, col]  # (N, 2)

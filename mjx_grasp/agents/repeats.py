@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from networks.rotation import half_turn
+
 
 # Actions remembered per scene in a world without a ``max_no_change`` (see ``memory_for``): VPG's, and our world's
 # default.
@@ -76,7 +78,7 @@ def exclusion_masks(recent: RecentActions, shape: tuple[int, int, int, int], rad
                     ) -> tuple[jax.Array, jax.Array]:
   """(push, grasp) boolean masks of shape ``shape`` = (B, R, H, W): True where a choice would repeat one of the
   newest ``recent.unchanged`` actions, those tried on the scene as it is now."""
-  b, r, h, w = shape
+  _, r, h, w = shape
   k = recent.primitive.shape[1]
   # Entries past ``unchanged`` (older tries, or the -1 of an empty slot) exclude nothing.
   live = jnp.arange(k)[None, :] < recent.unchanged[:, None]  # (B, K)
@@ -84,7 +86,7 @@ def exclusion_masks(recent: RecentActions, shape: tuple[int, int, int, int], rad
   same_rotation = rotations == recent.rotation[:, :, None]  # (B, K, R)
   grasp_rotation = same_rotation
   if r % 2 == 0:  # parallel jaws: the grasp at k + R/2 is the same grasp
-    grasp_rotation = grasp_rotation | (rotations == (recent.rotation[:, :, None] + r // 2) % r)
+    grasp_rotation = grasp_rotation | (rotations == half_turn(recent.rotation, r)[:, :, None])
   ys = jnp.arange(h)[None, None, :, None]
   xs = jnp.arange(w)[None, None, None, :]
   near = ((ys - recent.row[:, :, None, None]) ** 2 + (xs - recent.col[:, :, None, None]) ** 2) \
