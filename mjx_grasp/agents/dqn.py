@@ -457,12 +457,14 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
   def choose(q_push, q_grasp, rng, epsilon, recent):
     """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q).
 
-    The greedy choice skips repeats (``avoid_repeats``); ``value`` and ``max_q`` are the unmasked maps'."""
+    The greedy choice skips repeats (``avoid_repeats``) of ``recent``'s actions (None: nothing tried yet);
+    ``value`` and ``max_q`` are the unmasked maps'."""
     n = q_push.shape[0]
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
     max_q = jnp.max(flat_g, -1) if config.grasping_only else jnp.maximum(jnp.max(flat_p, -1), jnp.max(flat_g, -1))
-    exclude = repeats.exclusion_masks(recent, q_grasp.shape, repeat_radius_px) if config.avoid_repeats else None
+    exclude = (repeats.exclusion_masks(recent, q_grasp.shape, repeat_radius_px)
+               if config.avoid_repeats and recent is not None else None)
     greedy_prim, greedy_idx = greedy.greedy_indices(q_push, q_grasp, config.grasping_only, exclude)
     k_e, k_p, k_i = jax.random.split(rng, 3)
     if config.grasping_only:
@@ -560,7 +562,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     colour, depth, mask = obs_arrays(env_state.obs)
     qp, qg = q_maps(params, net_state, colour, depth, mask)
     recent = repeats.init(B, repeats.memory_for(env))
-    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), recent)
+    # Nothing has been tried on fresh scenes, so the first choice needs no exclusion masks.
+    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), None)
     one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
     example = replay_lib.Transition(
         obs_tm1=one_obs, primitive=jnp.int32(0), rotation=jnp.int32(0), row=jnp.int32(0), col=jnp.int32(0),
