@@ -14,7 +14,8 @@
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
-#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init 96 s)
+#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init 96 s before the
+#                      no-repeat rule, > 270 s at dd93c99, unmeasured since init builds no masks: give it TRAIN_S=560)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
 #                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
