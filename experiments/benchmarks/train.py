@@ -65,14 +65,27 @@ def run(args) -> dict:
   cfg = chunk_config(args)
   trainer = dqn.make_train(cfg.train)
   hparams = configs_lib.make_hparams(cfg, trainer.env)
-  print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes; compiling init ...", flush=True)
+  # Init lowered, compiled and run as three timed steps, each announced, so that a run stopped at its time limit
+  # (as on an H100 at the paper's sizes) still says which step it was in.
+  print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes; tracing and lowering init ...", flush=True)
+  rng = jax.random.PRNGKey(cfg.seed)
   t0 = time.perf_counter()
-  state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
+  lowered = trainer.init.lower(rng, hparams)
+  init_lower_s = time.perf_counter() - t0
+  print(f"[bench train] init lowered in {init_lower_s:.1f} s; compiling ...", flush=True)
+  t1 = time.perf_counter()
+  compiled = lowered.compile()
+  init_compile_s = time.perf_counter() - t1
+  print(f"[bench train] init compiled in {init_compile_s:.1f} s; running ...", flush=True)
+  t1 = time.perf_counter()
+  state = compiled(rng, hparams)
   jax.block_until_ready(state)
+  init_run_s = time.perf_counter() - t1
   init_s = time.perf_counter() - t0
-  print(f"[bench train] init (incl. compile) {init_s:.1f} s", flush=True)
+  print(f"[bench train] init ran in {init_run_s:.1f} s ({init_s:.1f} s in all)", flush=True)
   b, n = cfg.train.num_scenes, args.iters
   result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
+            "init_lower_s": init_lower_s, "init_compile_s": init_compile_s, "init_run_s": init_run_s,
             "replay_bytes": replay_lib.nbytes(state.replay),
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network)}
   parts = [("end_to_end", trainer.run_chunk)]

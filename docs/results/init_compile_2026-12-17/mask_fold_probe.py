@@ -1,4 +1,5 @@
-"""Does XLA constant-fold the no-repeat masks when `recent` is a compile-time constant (the trainer's init)?"""
+"""Compile time of the no-repeat masks and the greedy choice alone, the history a compile-time constant (as in the
+trainer's init before 33bae3a) or an argument: python mask_fold_probe.py B H (results: README.md here)."""
 import sys, time
 import jax, jax.numpy as jnp
 from mjx_grasp.agents import greedy, repeats
