@@ -25,6 +25,24 @@ import time
 PARTS = ("network_init", "q_maps", "env_reset", "env_step", "init", "env_chunk", "learner_chunk", "run_chunk")
 
 
+def lower_and_compile(fn, fn_args: tuple, label: str):
+  """Traces and lowers ``fn`` (jitted here unless it already is) at ``fn_args``, then compiles it, announcing each
+  step under ``label`` as it starts, so that a run stopped at its time limit says which step it was in.
+
+  Returns (compiled, lower_s, compile_s)."""
+  import jax
+
+  jitted = fn if hasattr(fn, "lower") else jax.jit(fn)
+  print(f"{label}: tracing and lowering ...", flush=True)
+  t0 = time.perf_counter()
+  lowered = jitted.lower(*fn_args)
+  lower_s = time.perf_counter() - t0
+  print(f"{label}: lowered in {lower_s:.1f} s; compiling ...", flush=True)
+  t0 = time.perf_counter()
+  compiled = lowered.compile()
+  return compiled, lower_s, time.perf_counter() - t0
+
+
 def add_arguments(parser) -> None:
   parser.add_argument("--config", default="paper", help="named training config (experiments/configs.py)")
   parser.add_argument("--batch", type=int, default=None, help="scenes B (default: the config's)")
@@ -94,15 +112,7 @@ def _run(args, parts: list[str]) -> dict:
   print(f"[bench compile] {cfg.name}: {b} scenes, parts {', '.join(parts)}", flush=True)
   for name in parts:
     fn, fn_args = programs[name]
-    jitted = fn if hasattr(fn, "lower") else jax.jit(fn)
-    print(f"[bench compile] {name}: tracing and lowering ...", flush=True)
-    t0 = time.perf_counter()
-    lowered = jitted.lower(*fn_args)
-    lower_s = time.perf_counter() - t0
-    print(f"[bench compile] {name}: lowered in {lower_s:.1f} s; compiling ...", flush=True)
-    t0 = time.perf_counter()
-    lowered.compile()
-    compile_s = time.perf_counter() - t0
+    _, lower_s, compile_s = lower_and_compile(fn, fn_args, f"[bench compile] {name}")
     result["parts"][name] = {"lower_s": lower_s, "compile_s": compile_s}
     print(f"{name}: lower {lower_s:.1f} s, compile {compile_s:.1f} s", flush=True)
     if args.json:  # a part at a time, so that a run stopped at its time limit keeps what it measured

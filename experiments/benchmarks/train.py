@@ -58,6 +58,7 @@ def run(args) -> dict:
   import jax
 
   from experiments import configs as configs_lib
+  from experiments.benchmarks.compile import lower_and_compile
   from experiments.common import device_info, write_json_atomic
   from mjx_grasp.agents import dqn
   from mjx_grasp.agents import replay as replay_lib
@@ -67,21 +68,15 @@ def run(args) -> dict:
   hparams = configs_lib.make_hparams(cfg, trainer.env)
   # Init lowered, compiled and run as three timed steps, each announced, so that a run stopped at its time limit
   # (as on an H100 at the paper's sizes) still says which step it was in.
-  print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes; tracing and lowering init ...", flush=True)
+  print(f"[bench train] {cfg.name}: {cfg.train.num_scenes} scenes", flush=True)
   rng = jax.random.PRNGKey(cfg.seed)
-  t0 = time.perf_counter()
-  lowered = trainer.init.lower(rng, hparams)
-  init_lower_s = time.perf_counter() - t0
-  print(f"[bench train] init lowered in {init_lower_s:.1f} s; compiling ...", flush=True)
-  t1 = time.perf_counter()
-  compiled = lowered.compile()
-  init_compile_s = time.perf_counter() - t1
+  compiled, init_lower_s, init_compile_s = lower_and_compile(trainer.init, (rng, hparams), "[bench train] init")
   print(f"[bench train] init compiled in {init_compile_s:.1f} s; running ...", flush=True)
-  t1 = time.perf_counter()
+  t0 = time.perf_counter()
   state = compiled(rng, hparams)
   jax.block_until_ready(state)
-  init_run_s = time.perf_counter() - t1
-  init_s = time.perf_counter() - t0
+  init_run_s = time.perf_counter() - t0
+  init_s = init_lower_s + init_compile_s + init_run_s
   print(f"[bench train] init ran in {init_run_s:.1f} s ({init_s:.1f} s in all)", flush=True)
   b, n = cfg.train.num_scenes, args.iters
   result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
