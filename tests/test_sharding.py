@@ -29,8 +29,17 @@ env = ToyWorld()
 tr = dqn.make_train(cfg.train, env=env)
 hp = configs.make_hparams(cfg, env)
 s = tr.init(jax.random.PRNGKey(7), hp)
+jax.block_until_ready(s)
+# XLA compiles per chunk, counted through jax's public monitoring events.
+compiles = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, secs, **kw: compiles.append(event) if event == '/jax/core/compile/backend_compile_duration' else None)
+chunk_compiles = []
 for _ in range(2):
+  before = len(compiles)
   s, m = tr.run_chunk(s, hp)
+  jax.block_until_ready(s)
+  chunk_compiles.append(len(compiles) - before)
 leaf = s.env_state.centres
 params = [np.asarray(x, np.float64).ravel() for x in jax.tree.leaves(s.params)]
 print("RESULT" + json.dumps({
@@ -39,7 +48,7 @@ print("RESULT" + json.dumps({
     "params": np.concatenate(params).tolist(),
     "centres": np.asarray(leaf).tolist(),
     "loss": np.asarray(m["loss"]).tolist(),
-    "chunk_compiles": tr.run_chunk._cache_size(),
+    "chunk_compiles": chunk_compiles,
 }))
 """
 
@@ -57,7 +66,8 @@ def test_sharded_and_unsharded_runs_agree():
   assert one["devices"] == 1 and four["devices"] == 4
   assert four["shards"] == 4  # the scene batch really is split over the 4 devices
   # A chunk's output has its input's shardings, so the second chunk reuses the first one's compile.
-  assert one["chunk_compiles"] == 1 and four["chunk_compiles"] == 1
+  assert one["chunk_compiles"][0] > 0 and four["chunk_compiles"][0] > 0  # the counter sees the first compile
+  assert one["chunk_compiles"][1] == 0 and four["chunk_compiles"][1] == 0
   np.testing.assert_array_equal(one["centres"], four["centres"])  # same scenes, same actions
   np.testing.assert_allclose(one["loss"], four["loss"], rtol=1e-4, atol=1e-6)
   np.testing.assert_allclose(one["params"], four["params"], rtol=1e-4, atol=1e-6)
