@@ -19,7 +19,7 @@ $(VENV)/.installed: pyproject.toml constraints/cpu-lock.txt
 	touch $@
 
 test: install
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --durations=15 tests
 
 train: install
 	$(PY) -m experiments.train --config $(TRAIN_CONFIG) --out $(RUNS)/train-$(TRAIN_CONFIG)
