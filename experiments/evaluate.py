@@ -197,14 +197,16 @@ def markdown_table(result: dict) -> str:
   lines = [f"Checkpoint `{result['checkpoint']}` (config `{result['config']}`, iteration "
            f"{result['iteration']}), {result['device']['name']}, up to {result['max_actions']} actions.",
            "", "| scenario | trials | success % | mean actions (successes) | success <= 5 actions % "
-           "| grasp success % | pushes / trial | how trials ended |", "|---|---|---|---|---|---|---|---|"]
+           "| grasp success % | pushes / trial | best grasp / push Q at the start | how trials ended |",
+           "|---|---|---|---|---|---|---|---|---|"]
 
   def row(name, r):
     fmt = lambda v, pct=False: "-" if v is None else (f"{100 * v:.1f}" if pct else f"{v:.2f}")  # noqa: E731
     within = next(v for k, v in r.items() if k.startswith("success_within_"))
     mean = fmt(r["mean_actions"]) + ("" if r["std_actions"] is None else f" +- {r['std_actions']:.2f}")
     return (f"| {name} | {r['trials']} | {fmt(r['success_rate'], True)} | {mean} | {fmt(within, True)} "
-            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} | {ends_summary(r)} |")
+            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} "
+            f"| {fmt(r.get('first_grasp_q'))} / {fmt(r.get('first_push_q'))} | {ends_summary(r)} |")
 
   for name, r in result["scenarios"].items():
     lines.append(row(name, r))

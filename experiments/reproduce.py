@@ -257,6 +257,20 @@ def write_tables(results: dict, path: str) -> str:
       cells.append(ends_summary({"ends": {name: float(np.mean([e.get(name, 0.0) for e in per_seed]))
                                           for name in set().union(*per_seed)}}))
     lines.append(f"| {m} | " + " | ".join(cells) + " |")
+  lines += ["", "## Pushes, and what the greedy choice compared (each set's overall)", "",
+            "Pushes per trial; then the best grasp and the best push Q value on each trial's first observation, "
+            "averaged: the greedy policy pushes first only where the push map's best exceeds the grasp map's "
+            "(Grasping-only never compares them: its push map gets no training signal).",
+            "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
+            "|---|" + "---|" * len(results["scenario_sets"])]
+  for m, r in methods.items():
+    cells = []
+    for k in results["scenario_sets"]:
+      seeds = [s["overall"] for s in r["evaluation"][k]]
+      cells.append(f"{_mean_std([s.get('pushes_per_trial') for s in seeds])} pushes; Q grasp "
+                   f"{_mean_std([s.get('first_grasp_q') for s in seeds])} / push "
+                   f"{_mean_std([s.get('first_push_q') for s in seeds])}")
+    lines.append(f"| {m} | " + " | ".join(cells) + " |")
   text = "\n".join(lines) + "\n"
   with open(path, "w") as f:
     f.write(text)

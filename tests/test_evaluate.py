@@ -73,6 +73,8 @@ def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
     assert 1.0 <= r["actions_per_trial"] <= 2.0  # every trial ran at least one action
     assert set(r["ends"]) == set(END_REASONS) and abs(sum(r["ends"].values()) - 1.0) < 1e-6
     assert r["ends"]["target grasped"] == r["success_rate"]
+    # The maps' best values on the first observation, which the greedy choice compared.
+    assert np.isfinite(r["first_grasp_q"]) and np.isfinite(r["first_push_q"])
   assert result["device"]["platform"] == "cpu"
   assert (tmp_path / "eval.md").exists() and (tmp_path / "eval.png").exists()
 

@@ -38,7 +38,8 @@ def test_method_configs_keep_their_method_at_the_preset_scale():
 
 
 def _scenario_result(success, actions):
-  return {"success_rate": success, "mean_actions": actions,
+  return {"success_rate": success, "mean_actions": actions, "pushes_per_trial": 1.0 - success,
+          "first_grasp_q": 0.5 + success / 4, "first_push_q": 0.5,
           "ends": {"target grasped": success, "action limit": 1.0 - success, "physics failure": 0.0}}
 
 
@@ -78,6 +79,8 @@ def test_tables_and_figure_from_results(tmp_path):
   assert "| grasping_only | 4 of 8 | 3.00 +- 0.00 | 3.00 +- 0.00 | 12 | none |" in text
   # How trials ended: each reason's mean share over seeds, most frequent first, zero shares left out.
   assert "| ours | target grasped 85 %, action limit 15 % |" in text
+  # Pushes per trial and the maps' best first values, mean +- std over seeds of each seed's overall.
+  assert "| ours | 0.15 +- 0.05 pushes; Q grasp 0.71 +- 0.01 / push 0.50 +- 0.00 |" in text
   assert "test CPU" in text
   reproduce.plot_curves(results, str(tmp_path / "curves.png"))
   assert (tmp_path / "curves.png").stat().st_size > 1000
