@@ -193,6 +193,17 @@ def _mean_std(values: list[float | None], pct: bool = False) -> str:
       f"{np.mean(vals):.2f} +- {np.std(vals):.2f}"
 
 
+def _per_set_table(results: dict, title: str, about: str | None, cell: Any) -> list[str]:
+  """A markdown table, a row per method and a column per scenario set; ``cell(seeds)`` formats one cell from the
+  set's per-seed overall results."""
+  sets = results["scenario_sets"]
+  lines = ["", f"## {title}", ""] + ([about, ""] if about else [])
+  lines += ["| method | " + " | ".join(sets) + " |", "|---|" + "---|" * len(sets)]
+  for m, r in results["methods"].items():
+    lines.append(f"| {m} | " + " | ".join(cell([s["overall"] for s in r["evaluation"][k]]) for k in sets) + " |")
+  return lines
+
+
 def write_tables(results: dict, path: str) -> str:
   methods = results["methods"]
   lines = [f"# Reproduction ({results['preset']} preset, {results['seeds']} seeds, {results['trials']} trials "
@@ -239,38 +250,26 @@ def write_tables(results: dict, path: str) -> str:
     failures = ", ".join(f"{seed}: {why}" for seed, why in t.get("failures", {}).items()) or "none"
     lines.append(f"| {m} | {iterations} | {_mean_std(t['target_grasps_total'])} | "
                  f"{_mean_std(t['iteration_to_80pct'])} | {t['train_wall_s']:.0f} | {failures} |")
-  lines += ["", "## Overall per scenario set", "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
-            "|---|" + "---|" * len(results["scenario_sets"])]
-  for m, r in methods.items():
-    cells = [_mean_std([s["overall"]["success_rate"] for s in r["evaluation"][k]], True)
-             for k in results["scenario_sets"]]
-    lines.append(f"| {m} | " + " | ".join(cells) + " |")
-  lines += ["", "## How trials ended (all seeds, each set's overall)", "",
-            "Why each trial stopped: the target grasped, the evaluation's action limit, or one of the world's own "
-            "episode ends (physics failure, target left the workspace, no change, episode limit).",
-            "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
-            "|---|" + "---|" * len(results["scenario_sets"])]
-  for m, r in methods.items():
-    cells = []
-    for k in results["scenario_sets"]:
-      per_seed = [s["overall"].get("ends", {}) for s in r["evaluation"][k]]
-      cells.append(ends_summary({"ends": {name: float(np.mean([e.get(name, 0.0) for e in per_seed]))
-                                          for name in set().union(*per_seed)}}))
-    lines.append(f"| {m} | " + " | ".join(cells) + " |")
-  lines += ["", "## Pushes, and what the greedy choice compared (each set's overall)", "",
-            "Pushes per trial; then the best grasp and the best push Q value on each trial's first observation, "
-            "averaged: the greedy policy pushes first only where the push map's best exceeds the grasp map's "
-            "(Grasping-only never compares them: its push map gets no training signal).",
-            "", "| method | " + " | ".join(results["scenario_sets"]) + " |",
-            "|---|" + "---|" * len(results["scenario_sets"])]
-  for m, r in methods.items():
-    cells = []
-    for k in results["scenario_sets"]:
-      seeds = [s["overall"] for s in r["evaluation"][k]]
-      cells.append(f"{_mean_std([s.get('pushes_per_trial') for s in seeds])} pushes; Q grasp "
-                   f"{_mean_std([s.get('first_grasp_q') for s in seeds])} / push "
-                   f"{_mean_std([s.get('first_push_q') for s in seeds])}")
-    lines.append(f"| {m} | " + " | ".join(cells) + " |")
+  lines += _per_set_table(results, "Overall per scenario set", None,
+                          lambda seeds: _mean_std([s["success_rate"] for s in seeds], True))
+
+  def ends_cell(seeds):
+    per_seed = [s.get("ends", {}) for s in seeds]
+    return ends_summary({"ends": {name: float(np.mean([e.get(name, 0.0) for e in per_seed]))
+                                  for name in set().union(*per_seed)}})
+
+  lines += _per_set_table(
+      results, "How trials ended (all seeds, each set's overall)",
+      "Why each trial stopped: the target grasped, the evaluation's action limit, or one of the world's own "
+      "episode ends (physics failure, target left the workspace, no change, episode limit).", ends_cell)
+  lines += _per_set_table(
+      results, "Pushes, and what the greedy choice compared (each set's overall)",
+      "Pushes per trial; then the best grasp and the best push Q value on each trial's first observation, "
+      "averaged: the greedy policy pushes first only where the push map's best exceeds the grasp map's "
+      "(Grasping-only never compares them: its push map gets no training signal).",
+      lambda seeds: (f"{_mean_std([s.get('pushes_per_trial') for s in seeds])} pushes; Q grasp "
+                     f"{_mean_std([s.get('first_grasp_q') for s in seeds])} / push "
+                     f"{_mean_std([s.get('first_push_q') for s in seeds])}"))
   text = "\n".join(lines) + "\n"
   with open(path, "w") as f:
     f.write(text)
