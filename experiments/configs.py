@@ -339,6 +339,14 @@ def validate(cfg: RunConfig, device_count: int | None = None) -> None:
   for name, ok, rule in checks:
     if not ok:
       raise ValueError(f"hparams.{name}={getattr(h, name)!r} is invalid: it must be {rule}")
+  if getattr(t.env, "scenario_dir", ""):
+    from mjx_grasp.push_grasp import scenarios as scenarios_lib
+
+    try:
+      scenarios_lib.scenario_bank(scenarios_lib.load_scenarios(t.env.scenario_dir), t.env.scene.object_pool,
+                                  t.env.scene.workspace_size)
+    except (ValueError, OSError) as e:
+      raise ValueError(f"train.env.scenario_dir={t.env.scenario_dir!r} cannot be trained on: {e}") from e
   if not isinstance(t.replay, _replay.ReplayConfig):
     raise ValueError("train.replay must be a ReplayConfig")
   if cfg.checkpoint_every < 1 or cfg.checkpoint_every % t.iterations_per_chunk:

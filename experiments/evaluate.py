@@ -132,7 +132,8 @@ def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int,
   from mjx_grasp.push_grasp import scenarios as scen_lib
   from networks.q_maps import make_q_network
 
-  env_cfg: env_lib.EnvConfig = train_cfg.env
+  # Evaluation starts from the given scenes (or the generator's): never from the training's scenario bank.
+  env_cfg: env_lib.EnvConfig = dataclasses.replace(train_cfg.env, scenario_dir="")
   slots = None
   if scenarios is not None:
     check_workspace(train_cfg, scenarios)

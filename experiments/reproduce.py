@@ -85,7 +85,7 @@ def _random_scenarios(env_cfg: Any, count: int, num_objects: int, seed: int):
 
   from mjx_grasp.push_grasp import env as env_lib
 
-  env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, num_objects=num_objects))
+  env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, num_objects=num_objects, scenario_dir=""))
   states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
       jax.random.split(jax.random.PRNGKey(seed), count), num_objects)
   from mjx_grasp.push_grasp import scene as scene_lib

@@ -98,3 +98,20 @@ def test_differences_name_each_changed_added_and_removed_key():
       ("b.c", 2, 3), ("b.gone", 0, configs.MISSING), ("b.new", configs.MISSING, None)]
   assert configs.differences(stored, stored) == []
   assert configs.added_since(stored, current) == ["b.new"]
+
+
+SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")
+
+
+@pytest.mark.parametrize("item, message", [
+    ("train.env.scenario_dir=/no/such/folder", r"scenario directory /no/such/folder does not exist"),
+    (f"train.env.scenario_dir={SCENARIOS}/hard", r"'hard_01_walled_in' needs 4 'cube' \(pool has 2\) slots; give the world a scene.object_pool"),  # the cpu pool is smaller
+    ("train.env.scenario_fraction=1.5", r"scenario_fraction must be in \[0, 1\]"),
+])
+def test_training_scenarios_that_cannot_be_used_fail_by_name(item, message):
+  key = r"train\.env\.scenario_dir=.* cannot be trained on: .*" if "dir" in item else ""
+  with pytest.raises(ValueError, match=key + message):
+    configs.get_config("cpu", [item], device_count=1)
+  cfg = configs.get_config("cpu", [f"train.env.scenario_dir={SCENARIOS}/train_cpu", "train.env.scenario_fraction=0.25"],
+                           device_count=1)
+  assert cfg.train.env.scenario_fraction == 0.25

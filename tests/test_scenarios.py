@@ -17,11 +17,13 @@ from mjx_grasp.push_grasp import objects
 from mjx_grasp.push_grasp import scenarios as sc
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")
-HARD, EASY, FORMATS = (os.path.join(ROOT, d) for d in ("hard", "easy", "formats"))
+HARD, EASY, FORMATS, TRAIN_CPU = (os.path.join(ROOT, d) for d in ("hard", "easy", "formats", "train_cpu"))
+CPU_POOL = ("cube", "cube", "plank", "cylinder")  # experiments.configs.cpu()'s object pool
 
 
 def _all_scenarios():
-  return sc.load_scenarios(HARD) + sc.load_scenarios(EASY) + sc.load_scenarios(FORMATS)
+  return (sc.load_scenarios(HARD) + sc.load_scenarios(EASY) + sc.load_scenarios(FORMATS)
+          + sc.load_scenarios(TRAIN_CPU))
 
 
 def _gap(a: sc.ScenarioObject, b: sc.ScenarioObject) -> float:
@@ -65,7 +67,7 @@ def test_no_two_objects_penetrate():
 
 
 def test_hard_targets_are_hemmed_in_and_easy_ones_free():
-  for s in sc.load_scenarios(HARD):
+  for s in sc.load_scenarios(HARD) + sc.load_scenarios(TRAIN_CPU):
     target = s.objects[s.target_index]
     others = [o for i, o in enumerate(s.objects) if i != s.target_index]
     pressed = sum(_gap(target, o) < 0.004 for o in others)
@@ -236,5 +238,79 @@ def test_slots_pool_and_render():
     x, y = hm.pixel_to_world(rows, cols, cfg)
     tx, ty = s.objects[s.target_index].pos[:2]
     assert np.hypot(x.mean() - tx, y.mean() - ty) < 0.03, s.name
-  with pytest.raises(ValueError, match=r"needs 6 'cube' \(pool has 2\) slots; build the model with object_pool=pool_for_scenarios"):
+  with pytest.raises(ValueError, match=r"needs 6 'cube' \(pool has 2\) slots; give the world a scene.object_pool that holds"):
     sc.scenario_to_slots(scenes[4], ("cube", "cube", "cylinder", "cylinder"))
+
+
+def test_training_scenes_fit_the_cpu_pool_and_are_held_out():
+  train = sc.load_scenarios(TRAIN_CPU)
+  assert len(train) == 6
+  bank = sc.scenario_bank(train, CPU_POOL, 0.448)
+  assert bank.pos.shape == (6, 4, 3) and bank.quat.shape == (6, 4, 4) and bank.active.all()
+  assert [CPU_POOL[t] for t in bank.target_slot] == [s.objects[s.target_index].shape for s in train]
+  # Compact enough to turn anywhere near the centre: every vertex within reach of the footprint's middle.
+  assert np.all(bank.reach < 0.1) and np.all(bank.reach > 0.05)
+  # No training scene is an evaluation scene, however turned: the target's neighbours differ in shape or distance.
+  def signature(s):
+    t = s.objects[s.target_index]
+    return sorted((o.shape, round(float(np.hypot(*np.subtract(o.pos[:2], t.pos[:2]))), 3), round(o.pos[2], 3))
+                  for o in s.objects)
+  evaluation = {json.dumps(signature(s)) for s in sc.load_scenarios(HARD) + sc.load_scenarios(EASY)}
+  assert not evaluation & {json.dumps(signature(s)) for s in train}
+
+
+def test_scenario_bank_errors_name_the_fix():
+  train = sc.load_scenarios(TRAIN_CPU)
+  with pytest.raises(ValueError, match=r"needs 1 'cylinder' \(pool has 0\) slots"):
+    sc.scenario_bank(train, ("cube", "cube", "plank"), 0.448)
+  with pytest.raises(sc.ScenarioError, match="is for a 0.448 m workspace but the world's is 0.3 m"):
+    sc.scenario_bank(train, CPU_POOL, 0.3)
+  wide = sc.Scenario(name="wide", workspace_size=0.448, objects=(
+      sc.ScenarioObject("cube", (1, 0, 0), (-0.19, -0.19, 0.025), (0, 0, 0), True),
+      sc.ScenarioObject("cube", (0, 0, 1), (0.19, 0.19, 0.025), (0, 0, 0))))
+  with pytest.raises(sc.ScenarioError, match="'wide' reaches 0.304 m from its centre: turned, it would not fit"):
+    sc.scenario_bank([wide], CPU_POOL, 0.448)
+  with pytest.raises(sc.ScenarioError, match="empty"):
+    sc.scenario_bank([], CPU_POOL, 0.448)
+
+
+def test_sampled_scenes_are_the_file_turned_and_moved_as_a_whole():
+  from mjx_grasp.push_grasp import scene
+
+  train = sc.load_scenarios(TRAIN_CPU)
+  bank = sc.scenario_bank(train, CPU_POOL, 0.448)
+  sample = jax.jit(jax.vmap(lambda k: scene.sample_scenario_poses(k, bank, 0.448)))
+  pos, quat, active, target = (np.asarray(x) for x in sample(jax.random.split(jax.random.PRNGKey(0), 64)))
+  picked = {int(np.flatnonzero((bank.target_slot == t) & np.all(bank.active == a, 1))[0]) for t, a in
+            zip(target, active)}
+  assert len(picked) >= 2  # several scenes drawn (two targets' shapes among them)
+  np.testing.assert_allclose(np.linalg.norm(quat, axis=-1), 1.0, atol=1e-5)
+  seen_turns = []
+  for i in range(64):
+    # Find the scene: distances between object centres are those of one file (a rigid motion keeps them).
+    dist = np.linalg.norm(pos[i][:, None, :2] - pos[i][None, :, :2], axis=-1)
+    m = [j for j in range(len(train)) if np.allclose(
+        np.linalg.norm(bank.pos[j][:, None, :2] - bank.pos[j][None, :, :2], axis=-1), dist, atol=1e-5)]
+    assert len(m) == 1, i
+    m = m[0]
+    assert target[i] == bank.target_slot[m]
+    np.testing.assert_allclose(pos[i][:, 2], bank.pos[m][:, 2], atol=1e-6)  # heights kept
+    # Each object turned by the same angle as the scene: rotation matrices differ by one yaw.
+    turn = [sc.matrix_to_euler(_matrix(quat[i][k]) @ _matrix(bank.quat[m][k]).T)[2] for k in range(4)]
+    np.testing.assert_allclose(np.cos(np.subtract(turn, turn[0])), 1.0, atol=1e-5)
+    rel, rel0 = pos[i][:, :2] - pos[i][0, :2], bank.pos[m][:, :2] - bank.pos[m][0, :2]
+    c, s = np.cos(turn[0]), np.sin(turn[0])
+    np.testing.assert_allclose(rel, rel0 @ np.array([[c, s], [-s, c]]), atol=1e-5)
+    seen_turns.append(turn[0])
+    # The whole scene stays over the workspace.
+    for k in range(4):
+      obj = sc.ScenarioObject(CPU_POOL[k], (1, 1, 1), tuple(pos[i][k]), sc.matrix_to_euler(_matrix(quat[i][k])))
+      assert np.abs(sc.world_vertices(obj)[:, :2]).max() <= 0.224 + 1e-4
+  # Turns and places vary over the whole circle and square.
+  assert np.ptp(np.mod(seen_turns, 2 * np.pi)) > 5.0 and np.ptp(pos[:, 0, 0]) > 0.15
+
+
+def _matrix(quat_wxyz):
+  mat = np.zeros(9)
+  mujoco.mju_quat2Mat(mat, np.asarray(quat_wxyz, np.float64))
+  return mat.reshape(3, 3)

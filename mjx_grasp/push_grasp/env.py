@@ -7,6 +7,8 @@ scene -> heightmaps -> reward.
 * ``reset(rng, num_objects)`` drops ``num_objects`` random slots of the object
   pool onto the table, lets physics settle them, picks one as the target (its
   own colour; distractors get the other colours of the palette) and renders.
+  With ``EnvConfig.scenario_dir`` a share of resets instead starts from one of
+  its scenes (colours as a drop's), turned and moved as a whole.
 * ``reset_to(rng, slot_pos, slot_quat, slot_rgb, active, target_slot)`` starts
   from a given scene (scenario files), also settled by physics.
 * ``step(state, action, rng, reward_weights)`` executes one push or grasp by
@@ -35,6 +37,7 @@ from mujoco import mjx
 from mjx_grasp.push_grasp import heightmap as heightmap_lib
 from mjx_grasp.push_grasp import primitives as primitives_lib
 from mjx_grasp.push_grasp import rewards as rewards_lib
+from mjx_grasp.push_grasp import scenarios as scenarios_lib
 from mjx_grasp.push_grasp import scene as scene_lib
 
 # The observation *is* the set of heightmaps (colour, depth, target mask).
@@ -80,6 +83,14 @@ class EnvConfig:
     push_surface_margin: pushes start above the highest point within this
       distance (m) of the chosen pixel (about the closed fingers' half width),
       so the fingers do not land on an object's edge.
+    scenario_dir: a folder of scenario files (any format
+      `scenarios.load_scenarios` reads); when set, a share ``scenario_fraction``
+      of resets starts from one of its scenes, turned and moved at random as a
+      whole (`scene.sample_scenario_poses`), instead of a random drop. Its
+      scenes must fit ``scene.object_pool`` and keep their own object counts
+      (training phases change the drops only). "" (default): drops only.
+    scenario_fraction: in [0, 1], the share of resets drawn from
+      ``scenario_dir``.
   """
 
   scene: scene_lib.SceneConfig = scene_lib.SceneConfig()
@@ -92,6 +103,8 @@ class EnvConfig:
   settle_steps: int = 300
   num_objects: int = 7
   push_surface_margin: float = 0.01
+  scenario_dir: str = ""
+  scenario_fraction: float = 0.5
 
   def __post_init__(self):
     sizes = {"scene.workspace_size": self.scene.workspace_size,
@@ -114,6 +127,9 @@ class EnvConfig:
         raise ValueError(f"EnvConfig.{name} must be >= 1, got {getattr(self, name)}")
     if self.push_surface_margin < 0:
       raise ValueError(f"EnvConfig.push_surface_margin must be >= 0 m, got {self.push_surface_margin}")
+    if not 0.0 <= self.scenario_fraction <= 1.0:
+      raise ValueError(f"EnvConfig.scenario_fraction must be in [0, 1] (the share of resets drawn from "
+                       f"scenario_dir), got {self.scenario_fraction!r}")
     if self.settle_steps < 0:
       raise ValueError(f"EnvConfig.settle_steps must be >= 0, got {self.settle_steps}")
     if not 1 <= self.num_objects <= len(self.scene.object_pool):
@@ -183,6 +199,11 @@ class PushGraspEnv:
     self.pixel_size = float(config.heightmap.pixel_size)  # metres per heightmap pixel
     self.num_rotations = int(config.num_rotations)
     self.num_slots = self.layout.num_slots
+    self.scenario_bank = None
+    if config.scenario_dir:
+      self.scenario_bank = scenarios_lib.scenario_bank(
+          scenarios_lib.load_scenarios(config.scenario_dir), config.scene.object_pool,
+          config.scene.workspace_size)
 
   @staticmethod
   def default_config() -> EnvConfig:
@@ -203,7 +224,7 @@ class PushGraspEnv:
   # -- reset ---------------------------------------------------------------
 
   def reset(self, rng: jax.Array, num_objects: Any = None) -> EnvState:
-    """A new random scene of ``num_objects`` (may be traced) settled objects."""
+    """A new random scene of ``num_objects`` (may be traced) settled objects, or one of the scenario bank's."""
     if num_objects is None:
       num_objects = self.config.num_objects
     k_drop, k_target, k_colour = jax.random.split(rng, 3)
@@ -212,6 +233,13 @@ class PushGraspEnv:
     # Target: a uniformly random active slot (Gumbel-max over the active ones).
     gumbel = jax.random.gumbel(k_target, (self.num_slots,))
     target = jnp.argmax(jnp.where(active, gumbel, -jnp.inf)).astype(jnp.int32)
+    if self.scenario_bank is not None:
+      # Keys apart from the drop's, so a world without a bank draws the same drops.
+      k_source, k_scene = jax.random.split(jax.random.fold_in(rng, 1))
+      from_bank = jax.random.uniform(k_source) < self.config.scenario_fraction
+      bank_scene = scene_lib.sample_scenario_poses(k_scene, self.scenario_bank, self.config.scene.workspace_size)
+      pos, quat, active, target = (jnp.where(from_bank, b, d) for b, d in
+                                   zip(bank_scene, (pos, quat, active, target)))
     slot_rgb = self._colours(k_colour, target)
     return self._start(pos, quat, slot_rgb, active, target)
 

@@ -551,9 +551,9 @@ def scenario_to_slots(scenario: Scenario, pool_shapes: Sequence[str],
   short = {s: c for s, c in need.items() if c > have[s]}
   if short:
     detail = ", ".join(f"{c} {s!r} (pool has {have[s]})" for s, c in short.items())
-    raise ValueError(f"scenario {scenario.name!r} needs {detail} slots; build the "
-                     "model with object_pool=pool_for_scenarios([...]) over the "
-                     "scenes you load")
+    raise ValueError(f"scenario {scenario.name!r} needs {detail} slots; give the "
+                     "world a scene.object_pool that holds them (pool_for_scenarios"
+                     "([...]) over the scenes you load), or leave the scene out")
   quat = np.tile([1.0, 0, 0, 0], (n, 1))
   rgb = np.tile(BLOCK_RGB, (n, 1))
   active = np.zeros(n, bool)
@@ -569,3 +569,59 @@ def scenario_to_slots(scenario: Scenario, pool_shapes: Sequence[str],
       target_slot = slot
   return (pos.astype(np.float32), quat.astype(np.float32), rgb.astype(np.float32),
           active, target_slot)
+
+
+# ------------------------------------------------------------ training banks
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioBank:
+  """Scenes stacked as slot arrays, for resets drawn from them (`scene.sample_scenario_poses`).
+
+  Attributes:
+    names: scenario names, one per scene (M).
+    pos, quat, active, target_slot: `scenario_to_slots` of each scene, stacked: (M, N, 3), (M, N, 4), (M, N),
+      (M,).
+    centre: (M, 2) x, y of the middle of each scene's footprint (its bounding box over every vertex).
+    reach: (M,) largest distance (m) of a vertex of the scene from its ``centre``: the scene turned by any
+      angle about its centre stays inside a circle of this radius.
+  """
+
+  names: tuple[str, ...]
+  pos: np.ndarray
+  quat: np.ndarray
+  active: np.ndarray
+  target_slot: np.ndarray
+  centre: np.ndarray
+  reach: np.ndarray
+
+
+def scenario_bank(scenarios: Sequence[Scenario], pool_shapes: Sequence[str], workspace_size: float) -> ScenarioBank:
+  """Stacks scenes for a model whose slots hold ``pool_shapes``; the message of a failure names the fix.
+
+  Raises:
+    ScenarioError: a scene is laid out for another workspace or is too wide to turn inside it (its reach is over
+      half the side).
+    ValueError: a scene needs more slots of a shape than the pool has (`scenario_to_slots`).
+  """
+  if not scenarios:
+    raise ScenarioError("the scenario bank is empty; give at least one scene")
+  slots, centres, reaches = [], [], []
+  for s in scenarios:
+    if abs(s.workspace_size - workspace_size) > 1e-9:
+      raise ScenarioError(f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the world's is "
+                          f"{workspace_size} m; use scenes of the world's workspace")
+    xy = np.concatenate([world_vertices(o)[:, :2] for o in s.objects])
+    centre = (xy.min(0) + xy.max(0)) / 2
+    reach = float(np.linalg.norm(xy - centre, axis=1).max())
+    if reach > workspace_size / 2 + EDGE_TOLERANCE:
+      raise ScenarioError(f"scenario {s.name!r} reaches {reach:.3f} m from its centre: turned, it would not fit "
+                          f"the {workspace_size} m workspace (at most {workspace_size / 2} m); use a more compact "
+                          "scene for training")
+    slots.append(scenario_to_slots(s, pool_shapes))
+    centres.append(centre)
+    reaches.append(reach)
+  pos, quat, _, active, target = (np.stack([np.asarray(x) for x in col]) for col in zip(*slots))
+  return ScenarioBank(names=tuple(s.name for s in scenarios), pos=pos, quat=quat, active=active,
+                      target_slot=target.astype(np.int32), centre=np.asarray(centres, np.float32),
+                      reach=np.asarray(reaches, np.float32))

@@ -495,6 +495,13 @@ def yaw_quat(yaw: jax.Array) -> jax.Array:
   return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], axis=-1)
 
 
+def turn_quat(quat: jax.Array, yaw: jax.Array) -> jax.Array:
+  """Quaternions (..., 4) (w, x, y, z) turned by ``yaw`` about world z: ``yaw_quat(yaw) * quat``."""
+  c, s = jnp.cos(0.5 * yaw)[..., None], jnp.sin(0.5 * yaw)[..., None]
+  w, x, y, z = jnp.moveaxis(quat, -1, 0)
+  return c * quat + s * jnp.stack([-z, -y, x, w], -1)
+
+
 def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
                       ) -> tuple[jax.Array, jax.Array, jax.Array]:
   """Random drop poses for ``num_objects`` random slots of the pool.
@@ -526,3 +533,28 @@ def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
        + height / 2)
   pos = jnp.concatenate([xy, z[:, None]], axis=1)
   return pos, yaw_quat(yaw), active
+
+
+def sample_scenario_poses(rng: jax.Array, bank, workspace_size: float
+                          ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+  """One scene of a `scenarios.ScenarioBank`, turned and moved at random as a rigid whole.
+
+  The scene is turned by a uniform random angle about the centre of its footprint, and that centre is moved to a
+  uniform random point of the square where every vertex stays over the workspace (the centre, for a scene as wide
+  as the workspace). Moving the scene as a whole keeps what makes it hard: who presses against or lies on whom.
+
+  Returns:
+    (slot_pos (N, 3), slot_quat (N, 4), active (N,) bool, target_slot int32), ready for `set_object_poses`.
+  """
+  k_pick, k_yaw, k_xy = jax.random.split(rng, 3)
+  m = jax.random.randint(k_pick, (), 0, len(bank.names))
+  pos, quat = jnp.asarray(bank.pos)[m], jnp.asarray(bank.quat)[m]
+  centre, reach = jnp.asarray(bank.centre)[m], jnp.asarray(bank.reach)[m]
+  yaw = jax.random.uniform(k_yaw, (), minval=0.0, maxval=2 * jnp.pi)
+  room = jnp.maximum(workspace_size / 2 - reach, 0.0)
+  new_centre = jax.random.uniform(k_xy, (2,), minval=-1.0, maxval=1.0) * room
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  rel = pos[:, :2] - centre
+  xy = jnp.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], -1) + new_centre
+  return (jnp.concatenate([xy, pos[:, 2:]], -1), turn_quat(quat, yaw), jnp.asarray(bank.active)[m],
+          jnp.asarray(bank.target_slot)[m])
