@@ -158,3 +158,30 @@ def test_batch_equals_single_scenes(small_env):
     np.testing.assert_allclose(np.asarray(s1.data.qpos[i]), np.asarray(s2.data.qpos[j]), atol=1e-5)
     assert float(s1.reward[i]) == float(s2.reward[j])
   assert not np.allclose(np.asarray(ab.obs.depth[0]), np.asarray(ab.obs.depth[1]))
+
+
+def test_reset_draws_a_share_of_scenes_from_a_scenario_bank(tmp_path):
+  """With ``scenario_dir``, a share of resets starts from its scenes, turned and moved as a whole; the rest drop."""
+  pressed = scen_lib.Scenario(name="pressed", workspace_size=0.448, objects=(
+      scen_lib.ScenarioObject("cube", (1.0, 0.0, 0.0), (0.0, 0.0, 0.025), (0, 0, 0), True),
+      scen_lib.ScenarioObject("plank", (0.5, 0.5, 0.5), (0.0, 0.0505, 0.0125), (0, 0, 0))))
+  scen_lib.save_scenario(str(tmp_path / "pressed.json"), pressed)
+  cfg = env_lib.EnvConfig(scene=scene_lib.SceneConfig(object_pool=("cube", "plank")),
+                          heightmap=HeightmapConfig(resolution=RES), num_objects=2, settle_steps=100,
+                          scenario_dir=str(tmp_path), scenario_fraction=0.5)
+  env = env_lib.PushGraspEnv(cfg)
+  state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(jax.random.PRNGKey(4), 8), 2)
+  assert bool(jnp.all(state.info["physics_ok"])) and not bool(jnp.any(state.done))
+  pos, _ = jax.vmap(lambda d: scene_lib.object_poses(env.layout, d))(state.data)
+  pos = np.asarray(pos)
+  cube, plank = env.layout.slot_shapes.index("cube"), env.layout.slot_shapes.index("plank")
+  # The file's scene: the plank flat against the cube's side, the cube the target. A drop piles them at random.
+  gap = np.linalg.norm(pos[:, cube, :2] - pos[:, plank, :2], axis=1)
+  from_bank = (np.abs(gap - 0.0505) < 0.003) & (np.abs(pos[:, plank, 2] - 0.0125) < 0.002)
+  assert 2 <= from_bank.sum() <= 6, (gap, pos[:, plank, 2])  # both sources drawn (this seed: a fixed mix)
+  assert np.all(np.asarray(state.target_slot)[from_bank] == cube)
+  # Turned and moved: the bank's scenes differ in place and in the direction from cube to plank.
+  where = pos[from_bank, cube, :2]
+  assert np.ptp(where, axis=0).max() > 0.02
+  direction = np.arctan2(*(pos[from_bank, plank, :2] - pos[from_bank, cube, :2]).T[::-1])
+  assert np.ptp(np.unwrap(direction)) > 0.3
