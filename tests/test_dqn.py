@@ -274,3 +274,36 @@ def test_learner_microbatch_is_validated():
   with pytest.raises(ValueError, match="learner_microbatch.*BatchNorm"):
     dqn.validate_config(dqn.TrainConfig(learner_microbatch=8, network=QNetConfig(arch="tiny", norm="batch")),
                         device_count=1)
+
+
+def test_exploration_pixels_start_near_an_object_or_anywhere_on_an_empty_table():
+  depth = np.zeros((3, 16, 16), np.float32)
+  depth[0, 2:4, 12:15] = 0.03   # one block near a corner
+  depth[1, 8, 8] = 0.004        # lower than OBJECT_MIN_HEIGHT: not an object
+  draw = jax.jit(lambda k: dqn.exploration_pixels(k, jnp.asarray(depth), 2))
+  pixels = np.stack([np.asarray(draw(k)) for k in jax.random.split(jax.random.PRNGKey(0), 200)])  # (200, 3)
+  rows, cols = pixels // 16, pixels % 16
+  # Scene 0: within 2 pixels (a square) of the block, clipped to the map, and spread over that square.
+  assert rows[:, 0].min() >= 0 and rows[:, 0].max() <= 5 and cols[:, 0].min() >= 10 and cols[:, 0].max() <= 15
+  assert len(set(pixels[:, 0].tolist())) > 20
+  # Scenes 1 and 2 hold no object: uniform over the whole map.
+  for scene in (1, 2):
+    assert rows[:, scene].min() <= 2 and rows[:, scene].max() >= 13 and cols[:, scene].min() <= 2
+  with pytest.raises(ValueError, match="explore_radius must be >= 0"):
+    dqn.validate_config(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_radius=-0.01), 1)
+
+
+def test_exploring_near_objects_trains_and_its_random_actions_start_by_an_object(toy):
+  cfg, env, _, hp = toy
+  radius = 2 * float(env.pixel_size)
+  trainer = dqn.make_train(dataclasses.replace(cfg.train, explore_radius=radius), env=env)
+  state = trainer.init(jax.random.PRNGKey(5), hp)
+  state, metrics = trainer.run_chunk(state, hp)
+  assert np.all(np.isfinite(np.asarray(metrics["loss"])))
+  for _ in range(3):  # epsilon 1: every action exploratory
+    state, _ = trainer.run_chunk(state, dqn.frozen_policy_hparams(hp, 1.0))
+    depth = np.asarray(state.env_state.obs.depth)
+    for b in range(depth.shape[0]):
+      rows, cols = np.nonzero(depth[b] > dqn.OBJECT_MIN_HEIGHT)
+      r, c = int(state.action.row[b]), int(state.action.col[b])
+      assert np.max(np.minimum(2 - np.abs(rows - r), 2 - np.abs(cols - c))) >= 0, (b, r, c)

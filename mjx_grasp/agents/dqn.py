@@ -20,6 +20,8 @@ Choices (documented because they differ between references):
   ``k + R/2`` with the same label (a parallel-jaw grasp is symmetric, as VPG).
 * Random actions are uniform over primitive, rotation and pixel (VPG draws a
   random primitive but keeps the greedy pixel; uniform pixels explore more).
+  ``explore_radius`` > 0 draws the pixel near an object instead: on a sparse
+  table most uniform pixels are bare, and a push there teaches nothing.
 * Actions for s_t+1 are chosen with the parameters before this iteration's
   update (as VPG, which forwards the new state and then trains on the last one).
 * Epsilon ``max(eps_start * eps_decay^t, eps_end)``, t = actions per scene.
@@ -93,6 +95,11 @@ class TrainConfig:
       i-th fresh scene, in ceil(n_done / K) rounds of one compiled K-scene reset (none when no episode ended).
       Smaller K wastes less physics; larger K needs fewer sequential rounds (on a GPU a round of a small batch
       costs nearly as much as one of a large batch). 1.0 = one round of B whenever any episode ended.
+    explore_radius: 0 (default): exploratory pixels are uniform over the heightmap. > 0 (m): each is drawn
+      uniformly from the square of this half-side around a random pixel of an object (``exploration_pixels``), so
+      that random pushes and grasps start where they can touch something (with uniform pixels the `cpu`-scale
+      push map's best pushes were measured to change the scene 5 % of the time). Rotation and primitive stay
+      uniform; greedy actions are unaffected.
     learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
       microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
       statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
@@ -116,10 +123,32 @@ class TrainConfig:
   stop_on_physics_failure: bool = True
   reset_fraction: float = 1.0
   learner_microbatch: int = 0
+  explore_radius: float = 0.0
 
   @property
   def num_chunks(self) -> int:
     return self.num_iterations // self.iterations_per_chunk
+
+
+# A heightmap pixel higher than this (m) is on an object (``exploration_pixels``).
+OBJECT_MIN_HEIGHT = 0.005
+
+
+def exploration_pixels(rng: jax.Array, depth: jax.Array, radius_px: int) -> jax.Array:
+  """Flat indices into (H, W) of one exploratory pixel per heightmap of ``depth`` (n, H, W).
+
+  Each is uniform over the (2 r + 1)^2 square around a pixel drawn uniformly from the heightmap's object pixels
+  (higher than ``OBJECT_MIN_HEIGHT``), clipped to the map; uniform over the map where no object is left.
+  """
+  n, h, w = depth.shape
+  k_uniform, k_anchor, k_offset = jax.random.split(rng, 3)
+  uniform = jax.random.randint(k_uniform, (n,), 0, h * w, dtype=jnp.int32)
+  occupied = depth.reshape(n, -1) > OBJECT_MIN_HEIGHT
+  anchor = jnp.argmax(jnp.where(occupied, jax.random.gumbel(k_anchor, occupied.shape), -jnp.inf), -1)
+  offset = jax.random.randint(k_offset, (n, 2), -radius_px, radius_px + 1, dtype=jnp.int32)
+  row = jnp.clip(anchor // w + offset[:, 0], 0, h - 1)
+  col = jnp.clip(anchor % w + offset[:, 1], 0, w - 1)
+  return jnp.where(occupied.any(-1), row * w + col, uniform).astype(jnp.int32)
 
 
 def validate_config(config: TrainConfig, device_count: int | None = None) -> None:
@@ -132,6 +161,9 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
       raise ValueError(f"{name} must be a positive int, got {value!r}")
   if not config.repeat_radius >= 0:
     raise ValueError(f"repeat_radius must be >= 0 metres, got {config.repeat_radius!r}")
+  if not config.explore_radius >= 0:
+    raise ValueError(f"explore_radius must be >= 0 metres (0: uniform exploratory pixels), got "
+                     f"{config.explore_radius!r}")
   if config.replay_batch < 0:
     raise ValueError(f"replay_batch must be >= 0, got {config.replay_batch}")
   if config.num_scenes % device_count:
@@ -439,6 +471,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     network = make_q_network(config.network, env.heightmap_size)
   action_cls = _default_action_cls(env)
   repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
+  explore_radius_px = int(round(config.explore_radius / float(env.pixel_size)))  # 0: uniform exploratory pixels
   mesh = scene_mesh()
   B = config.num_scenes
   M = config.replay_batch
@@ -454,11 +487,12 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     """Both maps, all rotations: (q_push, q_grasp) each (N, R, H, W)."""
     return network.apply(variables(params, net_state), colour, depth, mask)
 
-  def choose(q_push, q_grasp, rng, epsilon, recent):
+  def choose(q_push, q_grasp, rng, epsilon, recent, depth):
     """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q).
 
     The greedy choice skips repeats (``avoid_repeats``) of ``recent``'s actions (None: nothing tried yet);
-    ``value`` and ``max_q`` are the unmasked maps'."""
+    ``value`` and ``max_q`` are the unmasked maps'. ``depth`` (n, H, W): the heightmaps the maps were computed
+    on (``explore_radius`` draws exploratory pixels near their objects)."""
     n = q_push.shape[0]
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
@@ -471,7 +505,11 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       rand_prim = jnp.ones((n,), jnp.int32)
     else:
       rand_prim = jax.random.randint(k_p, (n,), 0, 2, dtype=jnp.int32)
-    rand_idx = jax.random.randint(k_i, (n,), 0, R * H * W, dtype=jnp.int32)
+    if explore_radius_px:
+      rand_rotation = jax.random.randint(k_i, (n,), 0, R, dtype=jnp.int32)
+      rand_idx = rand_rotation * (H * W) + exploration_pixels(jax.random.fold_in(k_i, 1), depth, explore_radius_px)
+    else:
+      rand_idx = jax.random.randint(k_i, (n,), 0, R * H * W, dtype=jnp.int32)
     explore = jax.random.uniform(k_e, (n,)) < epsilon
     prim = jnp.where(explore, rand_prim, greedy_prim)
     idx = jnp.where(explore, rand_idx, greedy_idx)
@@ -563,7 +601,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     qp, qg = q_maps(params, net_state, colour, depth, mask)
     recent = repeats.init(B, repeats.memory_for(env))
     # Nothing has been tried on fresh scenes, so the first choice needs no exclusion masks.
-    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), None)
+    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), None, depth)
     one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
     example = replay_lib.Transition(
         obs_tm1=one_obs, primitive=jnp.int32(0), rotation=jnp.int32(0), row=jnp.int32(0), col=jnp.int32(0),
@@ -632,7 +670,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions.
       colour_n, depth_n, mask_n = obs_arrays(next_state.obs)
       qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
-      next_action, next_value, max_q = choose(qp, qg, k_act, eps, recent)
+      next_action, next_value, max_q = choose(qp, qg, k_act, eps, recent, depth_n)
       if config.target_network != "none":
         tqp, tqg = q_maps(rs.target_params, rs.net_state, colour_n, depth_n, mask_n)
         max_q = jnp.max(tqg.reshape(B, -1), -1)
