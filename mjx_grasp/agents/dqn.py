@@ -97,9 +97,9 @@ class TrainConfig:
       costs nearly as much as one of a large batch). 1.0 = one round of B whenever any episode ended.
     explore_radius: 0 (default): exploratory pixels are uniform over the heightmap. > 0 (m): each is drawn
       uniformly from the square of this half-side around a random pixel of an object (``exploration_pixels``), so
-      that random pushes and grasps start where they can touch something (with uniform pixels the `cpu`-scale
-      push map's best pushes were measured to change the scene 5 % of the time). Rotation and primitive stay
-      uniform; greedy actions are unaffected.
+      that random pushes and grasps start where they can touch something (the `cpu` config's four blocks cover
+      about 5 % of its workspace: most uniform pixels are bare table). Rotation and primitive stay uniform;
+      greedy actions are unaffected.
     learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
       microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
       statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
