@@ -7,7 +7,7 @@ crossed the target mask, and how far the target moved. A push that starts betwee
 5 mm above the highest point within 1 cm of its pixel, that is on top of them; one that starts outside the
 cluster starts at table height.
 
-python push_probe.py SCENARIO_DIR [WORKSPACE-SIZED CONFIG NAME, default cpu]
+python push_probe.py SCENARIO_DIR [CONFIG NAME, default cpu] [key=value overrides, e.g. train.env.push_surface_margin=0]
 """
 import dataclasses
 import sys
@@ -24,7 +24,8 @@ from mjx_grasp.push_grasp import scenarios as scen_lib
 from mjx_grasp.push_grasp import scene as scene_lib
 
 scen_dir = sys.argv[1]
-cfg = configs.get_config(sys.argv[2] if len(sys.argv) > 2 else "cpu").train.env
+cfg = configs.get_config(sys.argv[2] if len(sys.argv) > 2 else "cpu", sys.argv[3:]).train.env
+print("config", sys.argv[2:] or ["cpu"], "push_surface_margin", cfg.push_surface_margin)
 scenarios = scen_lib.load_scenarios(scen_dir)
 pool = scen_lib.pool_for_scenarios(scenarios)
 env = env_lib.PushGraspEnv(dataclasses.replace(cfg, scenario_dir="", num_objects=min(cfg.num_objects, len(pool)),
