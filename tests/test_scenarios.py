@@ -87,9 +87,7 @@ def test_rotation_helpers_agree_with_mujoco():
     e = rng.uniform(-math.pi, math.pi, 3) * [1, 0.5, 1]
     rot = sc.euler_to_matrix(*e)
     np.testing.assert_allclose(sc.euler_to_matrix(*sc.matrix_to_euler(rot)), rot, atol=1e-12)
-    mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, sc.euler_to_quat(*e))
-    np.testing.assert_allclose(mat.reshape(3, 3), rot, atol=1e-12)
+    np.testing.assert_allclose(_matrix(sc.euler_to_quat(*e)), rot, atol=1e-12)
   # Gimbal lock still reproduces the matrix.
   rot = sc.euler_to_matrix(0.3, math.pi / 2, 0.2)
   np.testing.assert_allclose(sc.euler_to_matrix(*sc.matrix_to_euler(rot)), rot, atol=1e-9)
