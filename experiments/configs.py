@@ -347,6 +347,11 @@ def validate(cfg: RunConfig, device_count: int | None = None) -> None:
                                   t.env.scene.workspace_size)
     except (ValueError, OSError) as e:
       raise ValueError(f"train.env.scenario_dir={t.env.scenario_dir!r} cannot be trained on: {e}") from e
+  margin = getattr(t.env, "push_surface_margin", None)
+  if t.explore_pushes_inward and margin is not None and t.explore_push_clearance < margin:
+    raise ValueError(f"train.explore_push_clearance={t.explore_push_clearance} is below "
+                     f"train.env.push_surface_margin={margin}: an inward exploratory push would start on top of "
+                     f"the object it should run into; set train.explore_push_clearance >= {margin}")
   if not isinstance(t.replay, _replay.ReplayConfig):
     raise ValueError("train.replay must be a ReplayConfig")
   if cfg.checkpoint_every < 1 or cfg.checkpoint_every % t.iterations_per_chunk:

@@ -115,3 +115,13 @@ def test_training_scenarios_that_cannot_be_used_fail_by_name(item, message):
   cfg = configs.get_config("cpu", [f"train.env.scenario_dir={SCENARIOS}/train_cpu", "train.env.scenario_fraction=0.25"],
                            device_count=1)
   assert cfg.train.env.scenario_fraction == 0.25
+
+
+def test_inward_exploratory_pushes_must_start_clear_of_the_push_surface_margin():
+  inward = ["train.explore_radius=0.05", "train.explore_pushes_inward=True"]
+  with pytest.raises(ValueError, match=r"train\.explore_push_clearance=0\.005 is below "
+                                       r"train\.env\.push_surface_margin=0\.01"):
+    configs.get_config("cpu", inward + ["train.explore_push_clearance=0.005"], device_count=1)
+  with pytest.raises(ValueError, match=r"train\.explore_pushes_inward needs explore_radius > 0"):
+    configs.get_config("cpu", ["train.explore_pushes_inward=True"], device_count=1)
+  assert configs.get_config("cpu", inward, device_count=1).train.explore_pushes_inward

@@ -293,17 +293,61 @@ def test_exploration_pixels_start_near_an_object_or_anywhere_on_an_empty_table()
     dqn.validate_config(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_radius=-0.01), 1)
 
 
+def test_inward_pushes_start_on_bare_table_and_run_into_an_object():
+  h = w = 24
+  depth = np.zeros((2, h, w), np.float32)
+  depth[0, 10:14, 10:14] = 0.03  # one block in the middle; scene 1 is an empty table
+  clearance, walk = 2, 8
+  draw = jax.jit(lambda k, rot: dqn.inward_push_pixels(k, jnp.asarray(depth), rot, 16, walk, clearance))
+  rows, cols = np.nonzero(depth[0] > dqn.OBJECT_MIN_HEIGHT)
+  for rotation in range(16):
+    d_row, d_col = (float(v) for v in dqn.push_direction_pixels(jnp.int32(rotation), 16))
+    for k in jax.random.split(jax.random.PRNGKey(rotation), 5):
+      start = int(draw(k, jnp.full((2,), rotation, jnp.int32))[0])
+      r, c = divmod(start, w)
+      # bare table: no block pixel within the clearance square of the start ...
+      assert np.all(np.maximum(np.abs(rows - r), np.abs(cols - c)) > clearance), (rotation, r, c)
+      # ... and the push line from it reaches the block within the walk plus the clearance
+      line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(walk + clearance + 2)]
+      assert any(depth[0, y, x] > 0 for y, x in line if 0 <= y < h and 0 <= x < w), (rotation, r, c)
+  # no object left: uniform over the map
+  starts = np.stack([np.asarray(draw(k, jnp.zeros((2,), jnp.int32)))[1]
+                     for k in jax.random.split(jax.random.PRNGKey(99), 50)])
+  assert len(set(starts.tolist())) > 30
+  # 0 degrees pushes along +col, a quarter turn along +row (the worlds' convention)
+  np.testing.assert_allclose(dqn.push_direction_pixels(jnp.int32(0), 16), (0.0, 1.0), atol=1e-6)
+  np.testing.assert_allclose(dqn.push_direction_pixels(jnp.int32(4), 16), (1.0, 0.0), atol=1e-6)
+
+
+def test_inward_pushes_are_validated():
+  with pytest.raises(ValueError, match="explore_pushes_inward needs explore_radius > 0"):
+    dqn.validate_config(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_pushes_inward=True), 1)
+  with pytest.raises(ValueError, match="explore_push_clearance must be >= 0"):
+    dqn.validate_config(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_radius=0.05,
+                                        explore_push_clearance=-0.01), 1)
+
+
 def test_exploring_near_objects_trains_and_its_random_actions_start_by_an_object(toy):
+  """Exploratory grasps within explore_radius of an object; inward pushes clear of every object (the clearance)
+  where the walk finds such a pixel, and within the walk of their object in any case."""
   cfg, env, _, hp = toy
-  radius = 2 * float(env.pixel_size)
-  trainer = dqn.make_train(dataclasses.replace(cfg.train, explore_radius=radius), env=env)
+  radius_px, clearance_px = 4, 1
+  trainer = dqn.make_train(dataclasses.replace(
+      cfg.train, explore_radius=radius_px * float(env.pixel_size), explore_pushes_inward=True,
+      explore_push_clearance=clearance_px * float(env.pixel_size)), env=env)
   state = trainer.init(jax.random.PRNGKey(5), hp)
   state, metrics = trainer.run_chunk(state, hp)
   assert np.all(np.isfinite(np.asarray(metrics["loss"])))
+  pushes = clear_pushes = 0
   for _ in range(3):  # epsilon 1: every action exploratory
     state, _ = trainer.run_chunk(state, dqn.frozen_policy_hparams(hp, 1.0))
     depth = np.asarray(state.env_state.obs.depth)
     for b in range(depth.shape[0]):
       rows, cols = np.nonzero(depth[b] > dqn.OBJECT_MIN_HEIGHT)
       r, c = int(state.action.row[b]), int(state.action.col[b])
-      assert np.max(np.minimum(2 - np.abs(rows - r), 2 - np.abs(cols - c))) >= 0, (b, r, c)
+      distance = np.min(np.maximum(np.abs(rows - r), np.abs(cols - c)))  # square distance to the nearest object
+      assert distance <= radius_px, (b, r, c)
+      if int(state.action.primitive[b]) == 0:
+        pushes += 1
+        clear_pushes += int(distance > clearance_px)
+  assert pushes > 0 and clear_pushes >= pushes / 2, (pushes, clear_pushes)

@@ -185,3 +185,19 @@ def test_reset_draws_a_share_of_scenes_from_a_scenario_bank(tmp_path):
   assert np.ptp(where, axis=0).max() > 0.02
   direction = np.arctan2(*(pos[from_bank, plank, :2] - pos[from_bank, cube, :2]).T[::-1])
   assert np.ptp(np.unwrap(direction)) > 0.3
+
+
+def test_the_learners_push_direction_on_the_heightmap_is_the_worlds(small_env):
+  """`dqn.push_direction_pixels` (inward exploratory pushes) follows `env.action_angle` and the heightmap's axes."""
+  from mjx_grasp.agents import dqn
+
+  env = small_env[0]
+  hm = env.config.heightmap
+  row, col = RES // 2, RES // 2
+  x, y = heightmap_lib.pixel_to_world(row, col, hm)
+  for k in range(env.num_rotations):
+    angle = float(env.action_angle(env_lib.Action(primitive=0, rotation=k, row=row, col=col)))
+    reach = 5 * hm.pixel_size  # five pixels along the push
+    moved = world_to_pixel(x + reach * np.cos(angle), y + reach * np.sin(angle), hm)
+    d_row, d_col = (float(v) for v in dqn.push_direction_pixels(jnp.int32(k), env.num_rotations))
+    np.testing.assert_allclose((moved[0] - row, moved[1] - col), (5 * d_row, 5 * d_col), atol=1.0)

@@ -22,6 +22,9 @@ Choices (documented because they differ between references):
   random primitive but keeps the greedy pixel; uniform pixels explore more).
   ``explore_radius`` > 0 draws the pixel near an object instead: on a sparse
   table most uniform pixels are bare, and a push there teaches nothing.
+  ``explore_pushes_inward`` starts each exploratory push on bare table just
+  outside an object and runs it into the object: the pushes that change a
+  tight pile (a push started on top of blocks skims over them).
 * Actions for s_t+1 are chosen with the parameters before this iteration's
   update (as VPG, which forwards the new state and then trains on the last one).
 * Epsilon ``max(eps_start * eps_decay^t, eps_end)``, t = actions per scene.
@@ -100,6 +103,14 @@ class TrainConfig:
       that random pushes and grasps start where they can touch something (the `cpu` config's four blocks cover
       about 5 % of its workspace: most uniform pixels are bare table). Rotation and primitive stay uniform;
       greedy actions are unaffected.
+    explore_pushes_inward: False (default): an exploratory push starts at its ``explore_radius`` pixel like an
+      exploratory grasp. True (needs ``explore_radius`` > 0): it starts on bare table just outside an object and
+      runs into it (``inward_push_pixels``): from a random object pixel it walks back against the push's (uniform)
+      direction, at most ``explore_radius``, to the first pixel with no object within ``explore_push_clearance``.
+      Where the blocks press together, a push started among them starts on top of them (``EnvConfig.
+      push_surface_margin``) and skims over; the pushes that change such a pile start outside it and run in.
+    explore_push_clearance: how far (m, a square's half-side) an inward exploratory push starts from every object
+      pixel; keep it above ``EnvConfig.push_surface_margin`` (1 cm) so that the push starts at table height.
     learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
       microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
       statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
@@ -124,6 +135,8 @@ class TrainConfig:
   reset_fraction: float = 1.0
   learner_microbatch: int = 0
   explore_radius: float = 0.0
+  explore_pushes_inward: bool = False
+  explore_push_clearance: float = 0.015
 
   @property
   def num_chunks(self) -> int:
@@ -132,6 +145,11 @@ class TrainConfig:
 
 # A heightmap pixel higher than this (m) is on an object (``exploration_pixels``).
 OBJECT_MIN_HEIGHT = 0.005
+
+
+def _random_object_pixels(rng: jax.Array, occupied: jax.Array) -> jax.Array:
+  """Flat index of a uniformly drawn True pixel of each flattened mask (n, H * W) (0 where none is)."""
+  return jnp.argmax(jnp.where(occupied, jax.random.gumbel(rng, occupied.shape), -jnp.inf), -1)
 
 
 def exploration_pixels(rng: jax.Array, depth: jax.Array, radius_px: int) -> jax.Array:
@@ -144,11 +162,51 @@ def exploration_pixels(rng: jax.Array, depth: jax.Array, radius_px: int) -> jax.
   k_uniform, k_anchor, k_offset = jax.random.split(rng, 3)
   uniform = jax.random.randint(k_uniform, (n,), 0, h * w, dtype=jnp.int32)
   occupied = depth.reshape(n, -1) > OBJECT_MIN_HEIGHT
-  anchor = jnp.argmax(jnp.where(occupied, jax.random.gumbel(k_anchor, occupied.shape), -jnp.inf), -1)
+  anchor = _random_object_pixels(k_anchor, occupied)
   offset = jax.random.randint(k_offset, (n, 2), -radius_px, radius_px + 1, dtype=jnp.int32)
   row = jnp.clip(anchor // w + offset[:, 0], 0, h - 1)
   col = jnp.clip(anchor % w + offset[:, 1], 0, w - 1)
   return jnp.where(occupied.any(-1), row * w + col, uniform).astype(jnp.int32)
+
+
+def push_direction_pixels(rotation: jax.Array, num_rotations: int) -> tuple[jax.Array, jax.Array]:
+  """Unit (d_row, d_col) on the heightmap of a push of ``rotation``.
+
+  The worlds' action convention: rotation k moves along the angle 2 pi k / R measured from +x towards +y, and
+  heightmap columns run along +x, rows along +y (``PushGraspEnv.action_angle``, ``heightmap.pixel_to_world``).
+  """
+  angle = jnp.asarray(rotation, jnp.float32) * (2 * jnp.pi / num_rotations)
+  return jnp.sin(angle), jnp.cos(angle)
+
+
+def inward_push_pixels(rng: jax.Array, depth: jax.Array, rotation: jax.Array, num_rotations: int,
+                       max_walk_px: int, clearance_px: int) -> jax.Array:
+  """Flat start pixels (n,) of exploratory pushes of ``rotation`` (n,) that run into an object of ``depth``.
+
+  From a pixel drawn uniformly from each heightmap's object pixels it walks back against the push direction, one
+  pixel at a time for up to ``max_walk_px``, to the first pixel of the map with no object pixel within the
+  (2 c + 1)^2 square around it (c = ``clearance_px``); a push started there begins on bare table and reaches the
+  object within the walk. Where no pixel of the walk is clear (the object is wider than the walk) it starts at
+  the walk's end, clipped to the map; where no object is left, anywhere (uniform).
+  """
+  n, h, w = depth.shape
+  k_uniform, k_anchor = jax.random.split(rng)
+  uniform = jax.random.randint(k_uniform, (n,), 0, h * w, dtype=jnp.int32)
+  occupied = depth > OBJECT_MIN_HEIGHT
+  side = 2 * clearance_px + 1
+  near_object = jax.lax.reduce_window(occupied.astype(jnp.float32), 0.0, jax.lax.max, (1, side, side),
+                                      (1, 1, 1), "SAME") > 0
+  anchor = _random_object_pixels(k_anchor, occupied.reshape(n, -1))
+  d_row, d_col = push_direction_pixels(rotation, num_rotations)
+  steps = jnp.arange(max_walk_px + 1, dtype=jnp.float32)
+  rows = jnp.round(anchor[:, None] // w - steps * d_row[:, None]).astype(jnp.int32)  # (n, max_walk_px + 1)
+  cols = jnp.round(anchor[:, None] % w - steps * d_col[:, None]).astype(jnp.int32)
+  inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+  rows, cols = jnp.clip(rows, 0, h - 1), jnp.clip(cols, 0, w - 1)
+  clear = inside & ~near_object[jnp.arange(n)[:, None], rows, cols]
+  first = jnp.where(clear.any(-1), jnp.argmax(clear, -1), max_walk_px)
+  start = jnp.take_along_axis(rows * w + cols, first[:, None], -1)[:, 0]
+  return jnp.where(occupied.reshape(n, -1).any(-1), start, uniform).astype(jnp.int32)
 
 
 def validate_config(config: TrainConfig, device_count: int | None = None) -> None:
@@ -164,6 +222,12 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
   if not config.explore_radius >= 0:
     raise ValueError(f"explore_radius must be >= 0 metres (0: uniform exploratory pixels), got "
                      f"{config.explore_radius!r}")
+  if config.explore_pushes_inward and not config.explore_radius > 0:
+    raise ValueError("explore_pushes_inward needs explore_radius > 0 (the farthest, in metres, an inward push may "
+                     f"start from its object), got explore_radius={config.explore_radius!r}; e.g. set "
+                     "train.explore_radius=0.05")
+  if not config.explore_push_clearance >= 0:
+    raise ValueError(f"explore_push_clearance must be >= 0 metres, got {config.explore_push_clearance!r}")
   if config.replay_batch < 0:
     raise ValueError(f"replay_batch must be >= 0, got {config.replay_batch}")
   if config.num_scenes % device_count:
@@ -472,6 +536,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
   action_cls = _default_action_cls(env)
   repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
   explore_radius_px = int(round(config.explore_radius / float(env.pixel_size)))  # 0: uniform exploratory pixels
+  clearance_px = int(math.ceil(config.explore_push_clearance / float(env.pixel_size) - 1e-6))
   mesh = scene_mesh()
   B = config.num_scenes
   M = config.replay_batch
@@ -507,7 +572,12 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       rand_prim = jax.random.randint(k_p, (n,), 0, 2, dtype=jnp.int32)
     if explore_radius_px:
       rand_rotation = jax.random.randint(k_i, (n,), 0, R, dtype=jnp.int32)
-      rand_idx = rand_rotation * (H * W) + exploration_pixels(jax.random.fold_in(k_i, 1), depth, explore_radius_px)
+      rand_pixel = exploration_pixels(jax.random.fold_in(k_i, 1), depth, explore_radius_px)
+      if config.explore_pushes_inward:
+        inward = inward_push_pixels(jax.random.fold_in(k_i, 2), depth, rand_rotation, R, explore_radius_px,
+                                    clearance_px)
+        rand_pixel = jnp.where(rand_prim == 0, inward, rand_pixel)
+      rand_idx = rand_rotation * (H * W) + rand_pixel
     else:
       rand_idx = jax.random.randint(k_i, (n,), 0, R * H * W, dtype=jnp.int32)
     explore = jax.random.uniform(k_e, (n,)) < epsilon
