@@ -7,7 +7,7 @@ RUNS   ?= runs
 BACKEND = $(shell $(PY) -c "import jax; print(jax.default_backend())" 2>/dev/null)
 TRAIN_CONFIG ?= $(if $(filter gpu cuda,$(BACKEND)),paper,cpu)
 
-.PHONY: install test test-fast train sweep eval reproduce catch bench oracle clean
+.PHONY: install test train sweep eval reproduce catch bench oracle clean
 
 install: $(VENV)/.installed
 
@@ -18,8 +18,12 @@ $(VENV)/.installed: pyproject.toml constraints/cpu-lock.txt
 	$(PIP) install -q -c constraints/cpu-lock.txt -e ".[dev]"
 	touch $@
 
+# XLA compiles one program on one core, and compiling is most of the suite's time: two workers, each given whole
+# files (their module fixtures compile once), finish it in about half the time on 2 cores.
+TEST_WORKERS ?= 2
+
 test: install
-	$(PY) -m pytest -q --durations=15 tests
+	$(PY) -m pytest -q --durations=15 -n $(TEST_WORKERS) --dist loadfile tests
 
 train: install
 	$(PY) -m experiments.train --config $(TRAIN_CONFIG) --out $(RUNS)/train-$(TRAIN_CONFIG)
