@@ -325,6 +325,9 @@ def test_inward_pushes_are_validated():
   with pytest.raises(ValueError, match="explore_push_clearance must be >= 0"):
     dqn.validate_config(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_radius=0.05,
                                         explore_push_clearance=-0.01), 1)
+  # A radius under half a pixel (the toy world's is 1 cm) would round to uniform exploration: make_train says so.
+  with pytest.raises(ValueError, match=r"explore_radius=0.004 m is under half of this world's pixel \(0.0100 m\)"):
+    dqn.make_train(dqn.TrainConfig(env=ToyConfig(), network=TINY_NET, explore_radius=0.004), ToyWorld())
 
 
 def test_exploring_near_objects_trains_and_its_random_actions_start_by_an_object(toy):

@@ -536,6 +536,11 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
   action_cls = _default_action_cls(env)
   repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
   explore_radius_px = int(round(config.explore_radius / float(env.pixel_size)))  # 0: uniform exploratory pixels
+  if config.explore_radius > 0 and explore_radius_px == 0:  # rounded to 0 px, it would silently mean uniform
+    raise ValueError(
+        f"explore_radius={config.explore_radius!r} m is under half of this world's pixel "
+        f"({float(env.pixel_size):.4f} m), so it would round to 0 pixels and turn near-object exploration off; "
+        f"set it to at least {float(env.pixel_size):.4f} (one pixel) or to 0 for uniform exploratory pixels")
   clearance_px = int(math.ceil(config.explore_push_clearance / float(env.pixel_size) - 1e-6))
   mesh = scene_mesh()
   B = config.num_scenes
