@@ -20,7 +20,7 @@ $(VENV)/.installed: pyproject.toml constraints/cpu-lock.txt
 
 # XLA compiles one program on one core, and compiling is most of the suite's time: two workers, each given whole
 # files (their module fixtures compile once), finish it in about half the time on 2 cores.
-TEST_WORKERS ?= 2
+TEST_WORKERS ?= 2  # 0: one process, no workers
 
 test: install
 	$(PY) -m pytest -q --durations=15 -n $(TEST_WORKERS) --dist loadfile tests
