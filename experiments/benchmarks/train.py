@@ -55,16 +55,21 @@ def _time_chunk(fn, state, hparams, repeats):
 
 
 def run(args) -> dict:
+  from mjx_grasp.agents import dqn
+
+  cfg = chunk_config(args)
+  return measure(cfg, dqn.make_train(cfg.train), args)
+
+
+def measure(cfg, trainer, args) -> dict:
+  """Times ``trainer`` (built from ``cfg``, on any world) as ``run`` does; ``args`` as ``add_arguments`` parses."""
   import jax
 
   from experiments import configs as configs_lib
   from experiments.benchmarks.compile import lower_and_compile
   from experiments.common import device_info, write_json_atomic
-  from mjx_grasp.agents import dqn
   from mjx_grasp.agents import replay as replay_lib
 
-  cfg = chunk_config(args)
-  trainer = dqn.make_train(cfg.train)
   hparams = configs_lib.make_hparams(cfg, trainer.env)
   # Init lowered, compiled and run as three timed steps, each announced, so that a run stopped at its time limit
   # (as on an H100 at the paper's sizes) still says which step it was in.
@@ -79,7 +84,8 @@ def run(args) -> dict:
   init_s = init_lower_s + init_compile_s + init_run_s
   print(f"[bench train] init ran in {init_run_s:.1f} s ({init_s:.1f} s in all)", flush=True)
   b, n = cfg.train.num_scenes, args.iters
-  result = {"config": cfg.name, "scenes": b, "iterations_per_chunk": n, "init_s_incl_compile": init_s,
+  result = {"config": cfg.name, "overrides": list(args.overrides), "scenes": b, "iterations_per_chunk": n,
+            "init_s_incl_compile": init_s,
             "init_lower_s": init_lower_s, "init_compile_s": init_compile_s, "init_run_s": init_run_s,
             "replay_bytes": replay_lib.nbytes(state.replay),
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network)}
