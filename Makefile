@@ -19,8 +19,8 @@ $(VENV)/.installed: pyproject.toml constraints/cpu-lock.txt
 	touch $@
 
 # XLA compiles one program on one core, and compiling is most of the suite's time: two workers, each given whole
-# files (their module fixtures compile once), finish it in about half the time on 2 cores.
-TEST_WORKERS ?= 2  # 0: one process, no workers
+# files (their module fixtures compile once), cut it by about a quarter on 2 cores (README). 0: one process.
+TEST_WORKERS ?= 2
 
 test: install
 	$(PY) -m pytest -q --durations=15 -n $(TEST_WORKERS) --dist loadfile tests

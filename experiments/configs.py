@@ -347,6 +347,12 @@ def validate(cfg: RunConfig, device_count: int | None = None) -> None:
                                   t.env.scene.workspace_size)
     except (ValueError, OSError) as e:
       raise ValueError(f"train.env.scenario_dir={t.env.scenario_dir!r} cannot be trained on: {e}") from e
+  heightmap = getattr(t.env, "heightmap", None)
+  if heightmap is not None:  # the world's pixel is known before it is built: fail here, not in make_train
+    try:
+      dqn.explore_radius_pixels(t.explore_radius, float(heightmap.pixel_size))
+    except ValueError as e:
+      raise ValueError(f"train.{e}") from e
   margin = getattr(t.env, "push_surface_margin", None)
   if t.explore_pushes_inward and margin is not None and t.explore_push_clearance < margin:
     raise ValueError(f"train.explore_push_clearance={t.explore_push_clearance} is below "

@@ -125,3 +125,11 @@ def test_inward_exploratory_pushes_must_start_clear_of_the_push_surface_margin()
   with pytest.raises(ValueError, match=r"train\.explore_pushes_inward needs explore_radius > 0"):
     configs.get_config("cpu", ["train.explore_pushes_inward=True"], device_count=1)
   assert configs.get_config("cpu", inward, device_count=1).train.explore_pushes_inward
+
+
+def test_an_explore_radius_under_half_a_pixel_fails_before_the_world_is_built():
+  # The cpu world's pixel is 0.448 m / 64 = 7 mm: 3 mm would round to 0 pixels, i.e. uniform exploration.
+  with pytest.raises(ValueError, match=r"train\.explore_radius=0\.003 m is under half of this world's pixel "
+                                       r"\(0\.0070 m\)"):
+    configs.get_config("cpu", ["train.explore_radius=0.003"], device_count=1)
+  assert configs.get_config("cpu", ["train.explore_radius=0.004"], device_count=1).train.explore_radius == 0.004

@@ -209,6 +209,18 @@ def inward_push_pixels(rng: jax.Array, depth: jax.Array, rotation: jax.Array, nu
   return jnp.where(occupied.reshape(n, -1).any(-1), start, uniform).astype(jnp.int32)
 
 
+def explore_radius_pixels(explore_radius: float, pixel_size: float) -> int:
+  """``explore_radius`` (m) in heightmap pixels (0: uniform exploratory pixels); a radius > 0 that would round to 0
+  pixels, silently turning near-object exploration off, is an error."""
+  radius_px = int(round(explore_radius / pixel_size))
+  if explore_radius > 0 and radius_px == 0:
+    raise ValueError(
+        f"explore_radius={explore_radius!r} m is under half of this world's pixel ({pixel_size:.4f} m), so it "
+        f"would round to 0 pixels and turn near-object exploration off; set it to at least {pixel_size:.4f} "
+        "(one pixel) or to 0 for uniform exploratory pixels")
+  return radius_px
+
+
 def validate_config(config: TrainConfig, device_count: int | None = None) -> None:
   """Raises ValueError naming the field of an impossible ``TrainConfig`` (before any compile)."""
   if device_count is None:
@@ -535,12 +547,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     network = make_q_network(config.network, env.heightmap_size)
   action_cls = _default_action_cls(env)
   repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
-  explore_radius_px = int(round(config.explore_radius / float(env.pixel_size)))  # 0: uniform exploratory pixels
-  if config.explore_radius > 0 and explore_radius_px == 0:  # rounded to 0 px, it would silently mean uniform
-    raise ValueError(
-        f"explore_radius={config.explore_radius!r} m is under half of this world's pixel "
-        f"({float(env.pixel_size):.4f} m), so it would round to 0 pixels and turn near-object exploration off; "
-        f"set it to at least {float(env.pixel_size):.4f} (one pixel) or to 0 for uniform exploratory pixels")
+  explore_radius_px = explore_radius_pixels(config.explore_radius, float(env.pixel_size))
   clearance_px = int(math.ceil(config.explore_push_clearance / float(env.pixel_size) - 1e-6))
   mesh = scene_mesh()
   B = config.num_scenes
