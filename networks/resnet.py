@@ -95,8 +95,8 @@ def norm_layer(kind: str, train: bool, *, groups: int, momentum: float, dtype: A
   raise ValueError(f"norm={kind!r} is unknown; use 'batch' or 'group'")
 
 
-class BasicBlock(nn.Module):
-  """Two 3x3 convs (+ CAM) with an identity or projection shortcut."""
+class _ResidualBlock(nn.Module):
+  """Fields and the shared tail of both block kinds: CAM on the residual, then the (projected) shortcut."""
 
   width: int
   stride: int = 1
@@ -110,56 +110,50 @@ class BasicBlock(nn.Module):
   dtype: Any = jnp.float32
   param_dtype: Any = jnp.float32
 
-  @nn.compact
-  def __call__(self, x: jax.Array, train: bool) -> jax.Array:
+  def _kwargs(self) -> tuple[dict, dict]:
+    """(conv kwargs, norm kwargs)."""
     kw = dict(dtype=self.dtype, param_dtype=self.param_dtype)
-    nkw = dict(groups=self.norm_groups, momentum=self.bn_momentum, **kw)
-    y = conv(self.width, 3, self.stride, self.first_dilation, name="conv1", **kw)(x)
-    y = nn.relu(norm_layer(self.norm, train, name="norm1", **nkw)(y))
-    y = conv(self.width, 3, 1, self.dilation, name="conv2", **kw)(y)
-    y = norm_layer(self.norm, train, name="norm2", **nkw)(y)
+    return kw, dict(groups=self.norm_groups, momentum=self.bn_momentum, **kw)
+
+  def _merge(self, x: jax.Array, y: jax.Array, train: bool) -> jax.Array:
+    """relu(CAM(y) + shortcut(x)); the shortcut projects when the stride or the width changes."""
+    kw, nkw = self._kwargs()
     if self.cam:
       y = ChannelAttention(self.cam_reduction, name="cam", **kw)(y)
-    shortcut = x
-    if self.stride != 1 or x.shape[-1] != self.width:
-      shortcut = conv(self.width, 1, self.stride, name="proj", **kw)(x)
-      shortcut = norm_layer(self.norm, train, name="proj_norm", **nkw)(shortcut)
-    return nn.relu(y + shortcut)
-
-
-class BottleneckBlock(nn.Module):
-  """1x1 -> 3x3 (strided) -> 1x1 (4x width) convs (+ CAM) with an identity or projection shortcut."""
-
-  width: int
-  stride: int = 1
-  dilation: int = 1
-  first_dilation: int = 1
-  norm: str = "group"
-  norm_groups: int = 32
-  bn_momentum: float = 0.9
-  cam: bool = True
-  cam_reduction: int = 16
-  dtype: Any = jnp.float32
-  param_dtype: Any = jnp.float32
-
-  @nn.compact
-  def __call__(self, x: jax.Array, train: bool) -> jax.Array:
-    kw = dict(dtype=self.dtype, param_dtype=self.param_dtype)
-    nkw = dict(groups=self.norm_groups, momentum=self.bn_momentum, **kw)
-    out = self.width * 4
-    y = conv(self.width, 1, name="conv1", **kw)(x)
-    y = nn.relu(norm_layer(self.norm, train, name="norm1", **nkw)(y))
-    y = conv(self.width, 3, self.stride, self.first_dilation, name="conv2", **kw)(y)
-    y = nn.relu(norm_layer(self.norm, train, name="norm2", **nkw)(y))
-    y = conv(out, 1, name="conv3", **kw)(y)
-    y = norm_layer(self.norm, train, name="norm3", **nkw)(y)
-    if self.cam:
-      y = ChannelAttention(self.cam_reduction, name="cam", **kw)(y)
+    out = y.shape[-1]
     shortcut = x
     if self.stride != 1 or x.shape[-1] != out:
       shortcut = conv(out, 1, self.stride, name="proj", **kw)(x)
       shortcut = norm_layer(self.norm, train, name="proj_norm", **nkw)(shortcut)
     return nn.relu(y + shortcut)
+
+
+class BasicBlock(_ResidualBlock):
+  """Two 3x3 convs (+ CAM) with an identity or projection shortcut."""
+
+  @nn.compact
+  def __call__(self, x: jax.Array, train: bool) -> jax.Array:
+    kw, nkw = self._kwargs()
+    y = conv(self.width, 3, self.stride, self.first_dilation, name="conv1", **kw)(x)
+    y = nn.relu(norm_layer(self.norm, train, name="norm1", **nkw)(y))
+    y = conv(self.width, 3, 1, self.dilation, name="conv2", **kw)(y)
+    y = norm_layer(self.norm, train, name="norm2", **nkw)(y)
+    return self._merge(x, y, train)
+
+
+class BottleneckBlock(_ResidualBlock):
+  """1x1 -> 3x3 (strided) -> 1x1 (4x width) convs (+ CAM) with an identity or projection shortcut."""
+
+  @nn.compact
+  def __call__(self, x: jax.Array, train: bool) -> jax.Array:
+    kw, nkw = self._kwargs()
+    y = conv(self.width, 1, name="conv1", **kw)(x)
+    y = nn.relu(norm_layer(self.norm, train, name="norm1", **nkw)(y))
+    y = conv(self.width, 3, self.stride, self.first_dilation, name="conv2", **kw)(y)
+    y = nn.relu(norm_layer(self.norm, train, name="norm2", **nkw)(y))
+    y = conv(self.width * 4, 1, name="conv3", **kw)(y)
+    y = norm_layer(self.norm, train, name="norm3", **nkw)(y)
+    return self._merge(x, y, train)
 
 
 def stage_plan(spec: ArchSpec, output_stride: int) -> list[tuple[int, int, int]]:
