@@ -175,7 +175,17 @@ def _restore_into(checkpointer: Any, state_path: str, target: Any) -> Any:
   ocp = _orbax()
   abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _without_empty(target))
   state = checkpointer.restore(state_path, abstract)
-  return jax.tree.map(lambda r, t: jnp.zeros(t.shape, t.dtype) if _is_empty(t) else r, state, target)
+
+  def rebuilt(restored, t):
+    if not _is_empty(t):
+      return restored
+    # A zero-size leaf holds no data, but its sharding is part of a compiled program's key: a leaf rebuilt on
+    # the default device would make a resumed run compile its chunk again instead of finding it in the cache.
+    empty = jnp.zeros(t.shape, t.dtype)
+    sharding = getattr(t, "sharding", None)
+    return jax.device_put(empty, sharding) if sharding is not None else empty
+
+  return jax.tree.map(rebuilt, state, target)
 
 
 def restore_checkpoint(directory: str, target: Any = None, step: int | None = None,

@@ -42,6 +42,23 @@ def test_round_trip_keeps_structure_dtypes_and_metadata(tmp_path):
   assert meta == {"step": 7, "config": "smoke"}
 
 
+def test_restored_leaves_keep_the_targets_shardings_zero_size_ones_too(tmp_path):
+  """A sharding is part of a compiled program's cache key: a resumed run must hand its chunk the same ones."""
+  mesh = jax.sharding.Mesh(np.array(jax.devices()), ("batch",))
+  sharded = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+  def placed(v):
+    return jax.device_put({"x": jnp.full((len(jax.devices()), 3), v), "empty": jnp.zeros((len(jax.devices()), 0))},
+                          sharded)
+
+  ckpt.save_checkpoint(str(tmp_path), 1, placed(2.0))
+  restored, _ = ckpt.restore_checkpoint(str(tmp_path), target=placed(0.0))
+  np.testing.assert_array_equal(restored["x"], 2.0)
+  assert restored["empty"].shape == (len(jax.devices()), 0)
+  for name in ("x", "empty"):
+    assert restored[name].sharding == sharded, name
+
+
 def test_keep_last_k_and_latest_step(tmp_path):
   for step in (2, 4, 6, 8):
     ckpt.save_checkpoint(str(tmp_path), step, _state(float(step)), keep=2)
