@@ -313,7 +313,9 @@ def main(argv: list[str] | None = None) -> int:
                       help="training budget per method (s, compile included; init and one chunk always run); the method "
                       "is evaluated as trained and the training table says how far it got")
   parser.add_argument("--random-scenes", type=int, default=8, help="random generator scenes (0: none)")
-  parser.add_argument("--scenarios", default=os.path.join(os.path.dirname(__file__), "scenarios"))
+  parser.add_argument("--scenarios", default=os.path.join(os.path.dirname(__file__), "scenarios"),
+                      help="a folder with a hard/ subfolder (Tables 2-4) and/or an easy/ one, each of scenario "
+                      "files (default: the project's)")
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                       help="override applied to every method's config")
   args = parser.parse_args(argv)
@@ -331,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
       d = os.path.join(args.scenarios, name)
       if os.path.isdir(d):
         sets[name] = {"kind": "files", "scenarios": scen_lib.load_scenarios(d)}
+    if not sets:  # a plain folder of files would otherwise be skipped without a word
+      raise ValueError(f"--scenarios {args.scenarios!r} has neither a hard/ nor an easy/ subfolder; put its scenario "
+                       "files in DIR/hard (the paper's Tables 2-4) and/or DIR/easy")
     for cfg in cfgs.values():  # before any method trains, not after
       for spec in sets.values():
         check_workspace(cfg.train, spec["scenarios"])

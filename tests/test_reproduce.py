@@ -107,6 +107,16 @@ def test_scenarios_of_another_workspace_fail_before_training(tmp_path, capsys):
   assert "'wide' is for a 0.6 m workspace" in capsys.readouterr().err
 
 
+def test_a_plain_scenario_folder_fails_with_the_layout_it_needs(tmp_path, capsys):
+  plain = tmp_path / "plain"
+  plain.mkdir()
+  cube = {"shape": "cube", "rgb": [1, 0, 0], "pos": [0, 0, 0.025], "euler": [0, 0, 0], "target": True}
+  (plain / "one.json").write_text(json.dumps({"objects": [cube]}))
+  assert reproduce.main(["--out", str(tmp_path / "r"), "--preset", "smoke", "--scenarios", str(plain)]) == 2
+  assert "has neither a hard/ nor an easy/ subfolder" in capsys.readouterr().err
+  assert not (tmp_path / "r").exists()
+
+
 def test_saved_policy_of_a_method_at_a_preset_reads_back_as_its_run(tmp_path):
   """A method's config is saved under its method name ("ours"); reading it back must not fall back to that
   name's paper-scale template."""
