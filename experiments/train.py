@@ -30,6 +30,10 @@ class TrainingFailure(RuntimeError):
   """Raised when the loop saw a non-finite loss or a physics blow-up."""
 
 
+class RunFolderError(ValueError):
+  """The run folder holds what this command cannot resume: another config's run or a corrupt checkpoint."""
+
+
 def _truncate_metrics(path: str, iteration: int) -> None:
   """Drops metric lines of iterations >= ``iteration`` (written after the checkpoint we resume from)."""
   if not os.path.exists(path):
@@ -98,7 +102,7 @@ def run(
     changed = [f"{key} (stored {old!r}, now {new!r})" for key, old, new in configs_lib.differences(stored, current)
                if old is not configs_lib.MISSING]
     if changed:
-      raise ValueError(
+      raise RunFolderError(
           f"{out} holds a run of a different config, which differs at {'; '.join(changed[:6])}"
           f"{f' and {len(changed) - 6} more' if len(changed) > 6 else ''}; use another --out or the same "
           "config/overrides")
@@ -113,7 +117,11 @@ def run(
   state = trainer.init(jax.random.PRNGKey(cfg.seed), hparams)
   metrics_path = os.path.join(out, METRICS)
   if resume_step is not None:
-    state, meta = ckpt.restore_checkpoint(ckpt_dir, target=state, step=resume_step, added_fields=dqn.ADDED_FIELDS)
+    try:
+      state, meta = ckpt.restore_checkpoint(ckpt_dir, target=state, step=resume_step,
+                                            added_fields=dqn.ADDED_FIELDS)
+    except (ValueError, FileNotFoundError) as e:
+      raise RunFolderError(f"{out} cannot be resumed: {e}") from e
     if meta.get("fields_not_in_checkpoint"):
       log(f"[train] warning: {ckpt_dir} was written before the runner state had "
           f"{', '.join(meta['fields_not_in_checkpoint'])}: resuming with fresh values for them")
@@ -266,6 +274,9 @@ def main(argv: list[str] | None = None) -> int:
     return 2
   try:
     run(cfg, args.out, time_limit_s=args.time_limit_s)
+  except RunFolderError as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
   except TrainingFailure as e:
     print(f"error: {e}", file=sys.stderr)
     return 3

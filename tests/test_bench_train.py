@@ -44,3 +44,11 @@ def test_train_benchmark_times_each_part_on_the_toy_world(tmp_path):
   written = json.loads(path.read_text())
   assert written["partial"] and {"end_to_end", "network_only", "env_only"} <= set(written)
   assert written["device"]["platform"] == "cpu"
+
+
+def test_bad_benchmark_arguments_print_one_error_line(capsys):
+  from experiments import bench
+
+  assert bench.main(["--suite", "train", "--config", "bogus"]) == 2
+  err = capsys.readouterr().err
+  assert err.startswith("error: unknown config 'bogus'") and "Traceback" not in err, err

@@ -99,6 +99,20 @@ def test_cli_rejects_bad_config_before_compiling(tmp_path):
     assert not (tmp_path / "bad").exists()  # failed before writing (or compiling) anything
 
 
+def test_cli_refuses_another_configs_run_folder_with_a_message(tmp_path, capsys):
+  """An --out that holds another config's run: exit 2 and one line naming the difference, not a traceback."""
+  from experiments import configs as configs_lib
+  from experiments import train
+
+  out = tmp_path / "run"
+  (out / "checkpoints" / "step_00000002").mkdir(parents=True)
+  stored = configs_lib.to_dict(configs_lib.get_config("smoke", ["train.num_scenes=4"]))
+  (out / "config.json").write_text(json.dumps(stored))
+  assert train.main(["--config", "smoke", "--out", str(out)]) == 2
+  err = capsys.readouterr().err
+  assert err.startswith("error: ") and "holds a run of a different config" in err and "num_scenes" in err, err
+
+
 # The smoke config on the real MJX world (train -> checkpoint -> evaluate) is tests/test_evaluate.py.
 
 
