@@ -132,6 +132,8 @@ def _json(tmp_path, objects_list, **top):
     ([dict(GOOD, pos=[0, 0, 0.0])], r"reaches 25.0 mm below the table surface; raise its z to 0.0250"),
     ([dict(GOOD, positon=[0, 0, 0])], r"unknown keys \['positon'\]"),
     ([dict(GOOD, target="yes")], r'"target" must be true or false'),
+    ([GOOD, dict(GOOD, pos=[0.001, 0, 0.025], target=False)],
+     r"objects\[0\] \(cube\) and objects\[1\] \(cube\) overlap by 2\d\.\d mm .* move them apart"),
 ])
 def test_malformed_json_fails_clearly(tmp_path, objs, match):
   path = _json(tmp_path, objs)

@@ -68,6 +68,9 @@ BLOCK_RGB = (0.5, 0.5, 0.5)
 
 # Deeper than this into the table is a broken file, not rounding (m).
 MAX_TABLE_PENETRATION = 0.01
+# Two objects may sink this far into each other (m): rounding and settled poses; deeper, MuJoCo would throw them
+# apart on the first step.
+MAX_OBJECT_PENETRATION = 2e-3
 # Footprints may poke this far past the workspace edge (m): rounding only.
 EDGE_TOLERANCE = 1e-3
 
@@ -167,7 +170,7 @@ def _world_parts(obj: ScenarioObject):
     verts = part.vertices @ rot.T + pos
     normals = part.planes[:, :3] @ rot.T
     offsets = part.planes[:, 3] + normals @ pos
-    # Probe points on the whole surface: a 5 x 5 grid on every side face and
+    # Probe points over the whole surface: a 5 x 5 grid on every side face and
     # rings on both caps. Faces pressed flat against a neighbour have all
     # vertices on its boundary, so vertices alone would miss that overlap.
     n = len(part.profile)
@@ -183,7 +186,11 @@ def _world_parts(obj: ScenarioObject):
       centre = cap.mean(0)
       for t in (0.0, 0.33, 0.67):
         caps.append(centre + t * (cap - centre))
-    probes = np.concatenate([sides] + caps)
+    surface = np.concatenate([sides] + caps)
+    # And inside: two parts placed almost into each other have every surface probe near the other's surface
+    # (two cubes 1 mm apart: 1 mm deep), while the centre lies deep inside the other.
+    centre = verts.mean(0)
+    probes = np.concatenate([surface, centre + 0.5 * (surface - centre), centre[None]])
     out.append((probes, normals, offsets))
   return out
 
@@ -296,7 +303,15 @@ def validate(scenario: Scenario, where: str = "",
     _check_in_workspace(obj, scenario.workspace_size, at)
     fixed.append(obj)
   _check_one_target(fixed, where, 'mark one object "target": true')
-  return dataclasses.replace(scenario, objects=tuple(fixed))
+  scenario = dataclasses.replace(scenario, objects=tuple(fixed))
+  overlaps = overlapping_pairs(scenario, tolerance=MAX_OBJECT_PENETRATION)
+  if overlaps:
+    i, j, depth = max(overlaps, key=lambda p: p[2])
+    raise ScenarioError(f"{where}: objects[{i}] ({fixed[i].shape}) and objects[{j}] ({fixed[j].shape}) overlap by "
+                        f"{depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
+                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
+                        "pass into each other")
+  return scenario
 
 
 # --------------------------------------------------------------- native JSON
