@@ -20,7 +20,6 @@ import dataclasses
 import json
 import os
 import sys
-import tempfile
 import time
 from typing import Any
 
@@ -169,57 +168,35 @@ def make_settings(config: str, overrides: dict[str, Any] | None = None) -> Catch
 
 # ------------------------------------------------------------------------------------------------ checkpoints
 def _save(directory: str, params, metadata: dict) -> None:
-  """Saves the network parameters via mjx_grasp.checkpoint if present, else as .npz + .json (atomic)."""
-  try:
-    from mjx_grasp.checkpoint import save_checkpoint  # written in parallel by another engineer
-  except ImportError:
-    save_checkpoint = None
-  if save_checkpoint is not None:
-    save_checkpoint(directory, int(metadata.get("iteration", 0)), params, metadata=metadata)
-    return
-  import jax
+  """Saves the network parameters and ``metadata`` as a checkpoint of ``directory`` (atomic)."""
+  from mjx_grasp.checkpoint import save_checkpoint
 
-  os.makedirs(directory, exist_ok=True)
-  leaves, _ = jax.tree_util.tree_flatten_with_path(params)
-  arrays = {jax.tree_util.keystr(path): np.asarray(leaf) for path, leaf in leaves}
-  fd, tmp = tempfile.mkstemp(dir=directory, suffix=".npz")
-  with os.fdopen(fd, "wb") as f:
-    np.savez(f, **arrays)
-  os.replace(tmp, os.path.join(directory, "params.npz"))
-  from experiments.common import write_json_atomic
-
-  write_json_atomic(os.path.join(directory, "checkpoint.json"), metadata)
+  save_checkpoint(directory, int(metadata.get("iteration", 0)), params, metadata=metadata)
 
 
 def _load(directory: str):
   """Returns (params, metadata) saved by ``_save``."""
-  import jax
+  from mjx_grasp.checkpoint import read_metadata, restore_checkpoint
 
-  settings_path = os.path.join(directory, "checkpoint.json")
-  npz = os.path.join(directory, "params.npz")
-  if os.path.exists(npz) and os.path.exists(settings_path):
-    with open(settings_path) as f:
-      metadata = json.load(f)
-    settings = CatchSettings(**metadata["settings"])
-    template = _template_params(settings)
-    data = np.load(npz)
-    leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
-    values = []
-    for path, _ in leaves:
-      key = jax.tree_util.keystr(path)
-      if key not in data:
-        raise FileNotFoundError(f"{npz} lacks parameter {key}; re-train or pass the right --checkpoint.")
-      values.append(data[key])
-    return jax.tree_util.tree_unflatten(treedef, values), metadata
-  try:
-    from mjx_grasp.checkpoint import read_metadata, restore_checkpoint
-  except ImportError as e:
-    raise FileNotFoundError(f"no catch checkpoint (params.npz + checkpoint.json) in {directory}; run `python -m "
-                            f"experiments.catch train --out {directory}` first.") from e
   metadata = read_metadata(directory)  # raises FileNotFoundError naming the path
   template = _template_params(CatchSettings(**metadata["settings"]))
-  params, metadata = restore_checkpoint(directory, target=template)
-  return params, metadata
+  return restore_checkpoint(directory, target=template)
+
+
+def _check_out_folder(out: str, settings: CatchSettings) -> None:
+  """Refuses an --out that holds a run of other settings (it would be overwritten); the same settings train again
+  to the same result (one seed, one machine), so re-running a command is safe."""
+  from mjx_grasp.checkpoint import latest_checkpoint_step, read_metadata
+
+  if latest_checkpoint_step(out) is None:
+    return
+  stored = read_metadata(out).get("settings", {})
+  current = json.loads(json.dumps(dataclasses.asdict(settings)))
+  changed = [f"{k} (stored {stored[k]!r}, now {v!r})" for k, v in current.items() if k in stored and stored[k] != v]
+  if changed:
+    raise ValueError(f"--out {out} holds a catch run of other settings, which differ at {'; '.join(changed[:6])}"
+                     f"{f' and {len(changed) - 6} more' if len(changed) > 6 else ''}; use another --out, or delete "
+                     "that folder to train over it")
 
 
 def _template_params(settings: CatchSettings):
@@ -383,11 +360,13 @@ def _progress(settings: CatchSettings, t0: float, compiled_at: list):
       compiled_at.append((now, done))
     elapsed = now - t0
     t_first, n_first = compiled_at[0]
-    rate = (done - n_first) / max(now - t_first, 1e-9) if done > n_first else float("nan")
-    eta = (settings.num_iterations - done) / rate if rate == rate and rate > 0 else float("nan")
-    steps_per_s = rate * cfg.control_steps_per_iteration * np.prod(np.shape(metrics["reward"])[:-1] or [1])
-    print(f"iter {done}/{settings.num_iterations}  {steps_per_s:,.0f} control steps/s  elapsed {elapsed:.0f}s  "
-          f"ETA {eta:.0f}s  reward {np.mean(metrics['reward'][..., -1]):.4f}  "
+    if done > n_first:
+      rate = (done - n_first) / max(now - t_first, 1e-9)
+      steps_per_s = rate * cfg.control_steps_per_iteration * np.prod(np.shape(metrics["reward"])[:-1] or [1])
+      speed = f"{steps_per_s:,.0f} control steps/s  elapsed {elapsed:.0f}s  ETA {(settings.num_iterations - done) / rate:.0f}s"
+    else:  # the first report comes after the compile: no rate yet
+      speed = f"compiled and ran in {elapsed:.0f}s (rate and ETA from the next report)"
+    print(f"iter {done}/{settings.num_iterations}  {speed}  reward {np.mean(metrics['reward'][..., -1]):.4f}  "
           f"critic {np.mean(metrics['value'][..., -1]):.3f}  catch {np.mean(metrics['catch_rate'][..., -1]):.2f}  "
           f"|err| {np.mean(metrics['abs_error_m'][..., -1]):.2f} m  noise {np.mean(metrics['noise'][..., -1]):.3f}",
           flush=True)
@@ -423,6 +402,7 @@ def cmd_train(args) -> int:
   from experiments.common import device_info, write_json_atomic
 
   settings = make_settings(args.config, parse_overrides(args.set))
+  _check_out_folder(args.out, settings)
   os.makedirs(args.out, exist_ok=True)
   print(f"training {args.config}: {dataclasses.asdict(settings)}", flush=True)
   t0 = time.time()
@@ -603,7 +583,11 @@ def _parse_grid(pairs: list[str], num_iterations: int | None = None) -> dict[str
     if key not in SWEEPABLE or not values:
       raise ValueError(f"--grid {pair!r}: use key=v1,v2,... with key one of {', '.join(SWEEPABLE)} (traced "
                        f"settings; change static ones with --set).")
-    grid[key] = [float(v) for v in values.split(",")]
+    try:
+      grid[key] = [float(v) for v in values.split(",")]
+    except ValueError:
+      raise ValueError(f"--grid {pair!r}: {key}'s values must be numbers separated by commas, e.g. "
+                       f"{key}=1e-3,3e-3") from None
     for v in grid[key]:
       check_traced_setting(key, v, num_iterations)
   return grid

@@ -283,6 +283,15 @@ def test_cli_smoke_train_and_evaluate(tmp_path):
   assert catch.main(["evaluate", "--checkpoint", str(out), "--out", str(res), "--force", "random"]) == 0
   assert -5.0 < json.loads(res.read_text())["compensation_slope"] < 5.0
   assert catch.main(["evaluate", "--checkpoint", str(tmp_path / "missing"), "--out", str(res)]) == 2
+  # Another config's run in the same folder is refused before training, naming a difference; the folder is kept.
+  before = (out / "metrics.jsonl").read_text()
+  assert catch.main(["train", "--config", "smoke", "--set", "hidden=7", "--out", str(out)]) == 2
+  assert (out / "metrics.jsonl").read_text() == before
+  with pytest.raises(ValueError, match=r"holds a catch run of other settings, which differ at hidden \(stored"):
+    catch._check_out_folder(str(out), catch.make_settings("smoke", {"hidden": 7}))
+  catch._check_out_folder(str(out), catch.make_settings("smoke"))  # the same settings may train again
+  with pytest.raises(ValueError, match="values must be numbers"):
+    catch._parse_grid(["lr=abc"])
 
 
 def test_compensation_slope():
