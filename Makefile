@@ -5,7 +5,12 @@ PIP    := $(VENV)/bin/pip
 RUNS   ?= runs
 # `make train` picks the paper config on a GPU machine, the small cpu config otherwise.
 BACKEND = $(shell $(PY) -c "import jax; print(jax.default_backend())" 2>/dev/null)
-TRAIN_CONFIG ?= $(if $(filter gpu cuda,$(BACKEND)),paper,cpu)
+ON_GPU = $(filter gpu cuda,$(BACKEND))
+TRAIN_CONFIG ?= $(if $(ON_GPU),paper,cpu)
+# `make bench` measures the paper's sizes on a GPU and sizes a 2-core CPU compiles in minutes otherwise (the whole
+# block set's world at 16 scenes compiles for more than 10 min there, the ResNet-50 nets for several).
+BENCH_ENV_ARGS ?= $(if $(ON_GPU),--batch 16,--batch 4 --objects 4 --pool cube,plank,pillar,cylinder)
+BENCH_NET_ARGS ?= $(if $(ON_GPU),--batch 2,--batch 1 --arch tiny --resolution 64 --dtype float32)
 
 .PHONY: install test train sweep eval reproduce catch bench oracle clean
 
@@ -42,10 +47,10 @@ catch: install
 	$(PY) -m experiments.catch train --config default --out $(RUNS)/catch
 
 bench: install
-	$(PY) -m experiments.bench --suite env --batch 16 --json $(RUNS)/bench/env.json
-	$(PY) -m experiments.bench --suite networks --batch 2 --json $(RUNS)/bench/networks.json
+	$(PY) -m experiments.bench --suite env $(BENCH_ENV_ARGS) --json $(RUNS)/bench/env.json
+	$(PY) -m experiments.bench --suite networks $(BENCH_NET_ARGS) --json $(RUNS)/bench/networks.json
 	$(PY) -m experiments.bench --suite catch --json $(RUNS)/bench/catch.json
-	$(PY) -m experiments.bench --suite train --json $(RUNS)/bench/train.json
+	$(PY) -m experiments.bench --suite train --config $(TRAIN_CONFIG) --json $(RUNS)/bench/train.json
 
 oracle: install
 	$(PY) -m experiments.oracle --trials 20 --json $(RUNS)/oracle.json

@@ -23,8 +23,7 @@ from mujoco import mjx
 from experiments.common import device_info, enable_compilation_cache, write_json_atomic
 from mjx_grasp.push_grasp import objects, primitives, scene
 
-# Shapes exempt from the 0.95 bar: the disc stands on its rim and topples.
-EXEMPT = ("disc",)
+# Every shape must pass; the README reports 20 of 20 for all eight, the disc included.
 TARGET_SUCCESS = 0.95
 
 
@@ -105,7 +104,6 @@ def run_oracle(shapes, trials: int, seed: int, settle_steps: int = 60,
         "mean_rise": float(np.mean(out["rise"])),
         "max_tool_error": float(np.max(out["tool_error"])),
         "physics_ok": float(np.mean(out["physics_ok"])),
-        "exempt": shape in EXEMPT,
         "seconds_incl_compile": elapsed,
     }
     if verbose:
@@ -133,13 +131,11 @@ def main(argv=None) -> int:
       parser.error(f"unknown shape {s!r}; choose from {objects.SHAPES}")
   enable_compilation_cache()  # after the argument checks: a typo should not touch the user's cache settings
   shapes = run_oracle(args.shapes, args.trials, args.seed)
-  passed = all(r["grasp_success"] >= TARGET_SUCCESS
-               for name, r in shapes.items() if name not in EXEMPT)
+  passed = all(r["grasp_success"] >= TARGET_SUCCESS for r in shapes.values())
   payload = {"shapes": shapes, "target_success": TARGET_SUCCESS,
-             "exempt": list(EXEMPT), "passed": passed,
+             "passed": passed,
              "device": device_info()}
-  print("PASS" if passed else "FAIL", f"(every shape but {EXEMPT} >= "
-        f"{TARGET_SUCCESS})")
+  print("PASS" if passed else "FAIL", f"(every shape's grasp success >= {TARGET_SUCCESS})")
   if args.json:
     write_json_atomic(args.json, payload)
   return 0 if passed else 1
