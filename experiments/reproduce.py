@@ -210,6 +210,10 @@ def write_tables(results: dict, path: str) -> str:
            f"per scenario, up to {results['max_actions']} actions) on {results['device']['name']}", "",
            "Cells are mean +- std over seeds. Success = the target was grasped within the action limit; "
            "mean actions counts the actions of successful trials only (the paper's measure).", ""]
+  for m, r in methods.items():
+    if r.get("same_as"):
+      lines += [f"{m} is the same configuration as {r['same_as']} here, so it was trained and evaluated once; its "
+                f"rows repeat {r['same_as']}'s.", ""]
   hard = "hard"
   if all(hard in m["evaluation"] for m in methods.values()):
     names = list(next(iter(methods.values()))["evaluation"][hard][0]["scenarios"])
@@ -301,6 +305,11 @@ def plot_curves(results: dict, path: str) -> None:
   plt.close(fig)
 
 
+def _config_key(cfg: configs_lib.RunConfig) -> str:
+  """What a method trains, without its name: two methods with one key are the same run."""
+  return json.dumps({**configs_lib.to_dict(cfg), "name": None}, sort_keys=True, default=str)
+
+
 def main(argv: list[str] | None = None) -> int:
   parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--out", required=True)
@@ -349,9 +358,17 @@ def main(argv: list[str] | None = None) -> int:
              "scenario_sets": list(sets), "device": device_info(), "methods": {}}
   os.makedirs(args.out, exist_ok=True)
   t0 = time.time()
+  trained = {}  # a config without its name -> the method that trained it
   for m, cfg in cfgs.items():
-    results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions, args.time_limit_s,
-                                       policy_dir=os.path.join(args.out, "policies", m))
+    same = trained.get(_config_key(cfg))
+    if same is not None:  # e.g. ablation_neither is vpg_target here: train and evaluate it once
+      print(f"[reproduce] {m}: the same configuration as {same}; its results are {same}'s", flush=True)
+      results["methods"][m] = {**results["methods"][same], "description": METHODS[m][1],
+                               "config": configs_lib.to_dict(cfg), "same_as": same}
+    else:
+      results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions,
+                                         args.time_limit_s, policy_dir=os.path.join(args.out, "policies", m))
+      trained[_config_key(cfg)] = m
     results["wall_s"] = time.time() - t0
     write_json_atomic(os.path.join(args.out, "results.json"), results)  # partial results survive a kill
   print(write_tables(results, os.path.join(args.out, "tables.md")))

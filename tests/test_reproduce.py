@@ -29,6 +29,12 @@ def test_method_configs_keep_their_method_at_the_preset_scale():
   assert not cfgs["ablation_dense_no_attention"].train.network.cam
   assert cfgs["ablation_dense_no_attention"].train.env.reward.variant == "dense"
   assert cfgs["ablation_neither"].train.env.reward.variant == "sparse"
+  # Only VPG-Target and the "neither" ablation are the same run here (VPG's own DenseNet trunks are not built):
+  # reproduce trains that configuration once and reports it under both names.
+  keys = {}
+  for m, cfg in cfgs.items():
+    keys.setdefault(reproduce._config_key(cfg), []).append(m)
+  assert sorted(sorted(v) for v in keys.values() if len(v) > 1) == [["ablation_neither", "vpg_target"]]
   # Overrides apply to every method, and are validated.
   assert reproduce.method_config("git", "smoke", ["train.num_iterations=6"]).train.num_iterations == 6
   with pytest.raises(ValueError, match="train.num_scenez"):
@@ -64,9 +70,10 @@ def test_tables_and_figure_from_results(tmp_path):
                                                [[0.0, 0.2], [0.2, 0.2]]),
                  "ours": _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0, 0.8], [0.6, 1.0]],
                                       failures={"1": "physics blow-up"}),
-                 "ablation_neither": _fake_method(reproduce.method_config("ablation_neither", "smoke", []),
-                                                  [[0.5, 0.5], [0.5, 0.5]])}}
+                 "ablation_neither": {**_fake_method(reproduce.method_config("ablation_neither", "smoke", []),
+                                                     [[0.5, 0.5], [0.5, 0.5]]), "same_as": "vpg_target"}}}
   text = reproduce.write_tables(results, str(tmp_path / "tables.md"))
+  assert "ablation_neither is the same configuration as vpg_target here" in text
   assert (tmp_path / "tables.md").read_text() == text
   for title in ("Table 2", "Table 3", "Table 4", "Table 5-like", "Overall per scenario set"):
     assert title in text
