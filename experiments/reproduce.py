@@ -305,6 +305,39 @@ def plot_curves(results: dict, path: str) -> None:
   plt.close(fig)
 
 
+def _run_key(args: argparse.Namespace, sets: dict, device_name: str) -> dict:
+  """What makes two reproductions' rows comparable: their arguments, scenarios and machine."""
+  scenarios = {k: ([s.name for s in v["scenarios"]] if v["kind"] == "files" else
+                   {f: v[f] for f in ("count", "seed", "num_objects")}) for k, v in sets.items()}
+  return {"preset": args.preset, "seeds": args.seeds, "trials": args.trials, "max_actions": args.max_actions,
+          "time_limit_s": args.time_limit_s, "scenarios": scenarios, "device": device_name}
+
+
+def _finished_methods(path: str, run_key: dict, cfgs: dict) -> dict:
+  """The methods a reproduction in ``path`` (results.json) finished, for the same command to go on from.
+
+  Returns {"methods": {name: result}, "wall_s": seconds they took}. Raises ValueError where that reproduction
+  ran with other arguments, or trained a method asked for now with another config (its rows would not compare)."""
+  if not os.path.exists(path):
+    return {"methods": {}, "wall_s": 0.0}
+  with open(path) as f:
+    stored = json.load(f)
+  folder = os.path.dirname(path)
+  if stored.get("run") != json.loads(json.dumps(run_key)):
+    changed = [k for k, old, new in configs_lib.differences(stored.get("run", {}), json.loads(json.dumps(run_key)))]
+    raise ValueError(f"{folder} holds a reproduction of other arguments (they differ at {', '.join(changed) or 'run'});"
+                     f" use another --out, or delete {path} to start over")
+  for m, r in stored.get("methods", {}).items():
+    if m in cfgs:
+      diff = [d for d in configs_lib.differences(r["config"], json.loads(json.dumps(configs_lib.to_dict(cfgs[m]))))
+              if d[1] is not configs_lib.MISSING]  # a setting added to the code since keeps the run
+      if diff:
+        raise ValueError(f"{folder} holds {m} trained with another config (it differs at "
+                         f"{', '.join(k for k, _, _ in diff[:6])}); use the same --set overrides, another --out, "
+                         f"or delete {path} to start over")
+  return {"methods": stored.get("methods", {}), "wall_s": float(stored.get("wall_s", 0.0))}
+
+
 def _config_key(cfg: configs_lib.RunConfig) -> str:
   """What a method trains, without its name: two methods with one key are the same run."""
   return json.dumps({**configs_lib.to_dict(cfg), "name": None}, sort_keys=True, default=str)
@@ -355,11 +388,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"error: {e}", file=sys.stderr)
     return 2
   results = {"preset": args.preset, "seeds": args.seeds, "trials": args.trials, "max_actions": args.max_actions,
-             "scenario_sets": list(sets), "device": device_info(), "methods": {}}
+             "scenario_sets": list(sets), "device": device_info(), "methods": {},
+             "run": _run_key(args, sets, device_info()["name"])}
+  try:
+    kept = _finished_methods(os.path.join(args.out, "results.json"), results["run"], cfgs)
+  except ValueError as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  results["methods"].update(kept["methods"])
   os.makedirs(args.out, exist_ok=True)
-  t0 = time.time()
-  trained = {}  # a config without its name -> the method that trained it
+  t0 = time.time() - kept["wall_s"]
+  trained = {_config_key(cfgs[m]): m for m in kept["methods"] if m in cfgs}
   for m, cfg in cfgs.items():
+    if m in kept["methods"]:
+      print(f"[reproduce] {m}: already in {args.out}/results.json with this config; kept", flush=True)
+      continue
     same = trained.get(_config_key(cfg))
     if same is not None:  # e.g. ablation_neither is vpg_target here: train and evaluate it once
       print(f"[reproduce] {m}: the same configuration as {same}; its results are {same}'s", flush=True)

@@ -124,6 +124,40 @@ def test_a_plain_scenario_folder_fails_with_the_layout_it_needs(tmp_path, capsys
   assert not (tmp_path / "r").exists()
 
 
+def test_the_same_command_goes_on_from_the_methods_it_finished(tmp_path, capsys):
+  """A reproduction killed after some methods keeps them: the same command trains only the others (here none),
+  while other arguments or another config for a finished method are refused before anything trains."""
+  import argparse
+
+  from experiments.common import device_info
+
+  hard = tmp_path / "scenarios" / "hard"
+  hard.mkdir(parents=True)
+  cube = {"shape": "cube", "rgb": [1, 0, 0], "pos": [0, 0, 0.025], "euler": [0, 0, 0], "target": True}
+  (hard / "hard_00.json").write_text(json.dumps({"objects": [cube]}))
+  out = tmp_path / "r"
+  out.mkdir()
+  argv = ["--out", str(out), "--preset", "smoke", "--seeds", "2", "--trials", "5", "--random-scenes", "0",
+          "--scenarios", str(tmp_path / "scenarios")]
+  run_args = argparse.Namespace(preset="smoke", seeds=2, trials=5, max_actions=20, time_limit_s=None)
+  sets = {"hard": {"kind": "files", "scenarios": [argparse.Namespace(name="hard_00")]}}
+  ours = _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0], [0.5]])
+  stored = {"preset": "smoke", "seeds": 2, "trials": 5, "max_actions": 20, "scenario_sets": ["hard"],
+            "device": device_info(), "methods": {"ours": ours}, "wall_s": 30.0,
+            "run": reproduce._run_key(run_args, sets, device_info()["name"])}
+  (out / "results.json").write_text(json.dumps(stored))
+
+  assert reproduce.main(argv + ["--methods", "ours"]) == 0
+  assert "ours: already in" in capsys.readouterr().out
+  assert json.loads((out / "results.json").read_text())["methods"]["ours"] == json.loads(json.dumps(ours))
+  assert (out / "tables.md").exists()
+
+  assert reproduce.main([*argv[:7], "3", *argv[8:], "--methods", "ours"]) == 2  # --trials 3
+  assert "holds a reproduction of other arguments (they differ at trials)" in capsys.readouterr().err
+  assert reproduce.main(argv + ["--methods", "ours", "--set", "train.num_iterations=6"]) == 2
+  assert "holds ours trained with another config (it differs at train.num_iterations)" in capsys.readouterr().err
+
+
 def test_saved_policy_of_a_method_at_a_preset_reads_back_as_its_run(tmp_path):
   """A method's config is saved under its method name ("ours"); reading it back must not fall back to that
   name's paper-scale template."""
