@@ -166,7 +166,8 @@ for s in "$@"; do
     reproduce-paper)
       # The paper's tables at REPRO_ITERS x PAPER_SCENES (pool POOL), REPRO_SEEDS seeds vmapped side by side per method,
       # evaluated on the hard scenarios only (EVAL_ONLY_POOL=1: those made of POOL's shapes). Methods run one after
-      # another and results.json is rewritten after each, so a stage that runs out of time keeps the finished ones.
+      # another and results.json is rewritten after each, so a stage that runs out of time keeps the finished ones,
+      # and the same stage again on the same (still warm) machine runs only the methods left.
       rm -rf "$WORK/repro_scenarios" && mkdir -p "$WORK/repro_scenarios"
       hard=$(eval_scenarios "${EVAL_SCENARIOS:-experiments/scenarios/hard}" "$WORK/repro_scenarios/hard")
       [ "$hard" = "$WORK/repro_scenarios/hard" ] || cp -r "$hard" "$WORK/repro_scenarios/hard"
