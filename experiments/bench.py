@@ -10,11 +10,23 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
+import traceback
 
 from experiments.common import device_info, write_json_atomic
 
 SUITES = ("env", "networks", "train", "catch", "compile")
+
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _raised_here(error: BaseException) -> bool:
+  """Whether ``error`` was raised by this repository's code (an input check) rather than by a dependency."""
+  frames = traceback.extract_tb(error.__traceback__)
+  where = os.path.abspath(frames[-1].filename) if frames else ""
+  return where.startswith(_ROOT + os.sep) and f"{os.sep}site-packages{os.sep}" not in where
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,8 +46,10 @@ def main(argv: list[str] | None = None) -> int:
 
   try:
     result = module.run(args)
-  except ValueError as e:  # the suites' own checks of their arguments (an unknown config, shape or arch, a bad size)
-    print(f"error: {e}", file=sys.stderr)
+  except ValueError as e:
+    if not _raised_here(e):  # JAX's or MuJoCo's own: keep the traceback
+      raise
+    print(f"error: {e}", file=sys.stderr)  # the suites' and the library's checks of their input
     return 2
   result = {"suite": args.suite, "device": device_info(), **result}
   print(json.dumps(result, indent=2, default=str))

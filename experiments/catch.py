@@ -190,7 +190,11 @@ def _check_out_folder(out: str, settings: CatchSettings) -> None:
 
   if latest_checkpoint_step(out) is None:
     return
-  stored = read_metadata(out).get("settings", {})
+  try:
+    stored = read_metadata(out).get("settings", {})
+  except ValueError as e:
+    raise ValueError(f"--out {out} holds a catch checkpoint that cannot be read ({e}); use another --out, or delete "
+                     "that folder to train over it") from e
   current = json.loads(json.dumps(dataclasses.asdict(settings)))
   changed = [f"{k} (stored {stored[k]!r}, now {v!r})" for k, v in current.items() if k in stored and stored[k] != v]
   if changed:
@@ -365,7 +369,8 @@ def _progress(settings: CatchSettings, t0: float, compiled_at: list):
       steps_per_s = rate * cfg.control_steps_per_iteration * np.prod(np.shape(metrics["reward"])[:-1] or [1])
       speed = f"{steps_per_s:,.0f} control steps/s  elapsed {elapsed:.0f}s  ETA {(settings.num_iterations - done) / rate:.0f}s"
     else:  # the first report comes after the compile: no rate yet
-      speed = f"compiled and ran in {elapsed:.0f}s (rate and ETA from the next report)"
+      later = " (rate and ETA from the next report)" if done < settings.num_iterations else ""
+      speed = f"compiled and ran in {elapsed:.0f}s{later}"
     print(f"iter {done}/{settings.num_iterations}  {speed}  reward {np.mean(metrics['reward'][..., -1]):.4f}  "
           f"critic {np.mean(metrics['value'][..., -1]):.3f}  catch {np.mean(metrics['catch_rate'][..., -1]):.2f}  "
           f"|err| {np.mean(metrics['abs_error_m'][..., -1]):.2f} m  noise {np.mean(metrics['noise'][..., -1]):.3f}",

@@ -33,7 +33,7 @@ import json
 import os
 import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -313,34 +313,45 @@ def _run_key(args: argparse.Namespace, sets: dict, device_name: str) -> dict:
           "time_limit_s": args.time_limit_s, "scenarios": scenarios, "device": device_name}
 
 
-def _finished_methods(path: str, run_key: dict, cfgs: dict) -> dict:
+def _finished_methods(path: str, run_key: dict, config_of: Callable[[str], configs_lib.RunConfig]) -> dict:
   """The methods a reproduction in ``path`` (results.json) finished, for the same command to go on from.
 
-  Returns {"methods": {name: result}, "wall_s": seconds they took}. Raises ValueError where that reproduction
-  ran with other arguments, or trained a method asked for now with another config (its rows would not compare)."""
+  ``config_of(method)`` is a method's config under this call's preset and overrides. Returns {"methods": {name:
+  result}, "wall_s": seconds they took}. Raises ValueError where that reproduction ran with other arguments or on
+  another machine, or where any method it holds, asked for now or not, was trained with another config than this
+  call would train it with (its rows would not compare with the new ones)."""
   if not os.path.exists(path):
     return {"methods": {}, "wall_s": 0.0}
-  with open(path) as f:
-    stored = json.load(f)
   folder = os.path.dirname(path)
-  if stored.get("run") != json.loads(json.dumps(run_key)):
-    changed = [k for k, old, new in configs_lib.differences(stored.get("run", {}), json.loads(json.dumps(run_key)))]
-    raise ValueError(f"{folder} holds a reproduction of other arguments (they differ at {', '.join(changed) or 'run'});"
-                     f" use another --out, or delete {path} to start over")
+  try:
+    with open(path) as f:
+      stored = json.load(f)
+  except json.JSONDecodeError as e:
+    raise ValueError(f"{path} is not valid JSON ({e}); delete it to start over") from e
+  if "run" not in stored:
+    raise ValueError(f"{path} was written before reproductions recorded their arguments, so it cannot be gone on "
+                     "from; use another --out, or delete it to start over")
+  current_run = json.loads(json.dumps(run_key))
+  if stored["run"] != current_run:
+    changed = [k for k, _, _ in configs_lib.differences(stored["run"], current_run)]
+    raise ValueError(f"{folder} holds a reproduction of other arguments (they differ at {', '.join(changed)}); use "
+                     f"another --out, or delete {path} to start over")
   for m, r in stored.get("methods", {}).items():
-    if m in cfgs:
-      diff = [d for d in configs_lib.differences(r["config"], json.loads(json.dumps(configs_lib.to_dict(cfgs[m]))))
-              if d[1] is not configs_lib.MISSING]  # a setting added to the code since keeps the run
-      if diff:
-        raise ValueError(f"{folder} holds {m} trained with another config (it differs at "
-                         f"{', '.join(k for k, _, _ in diff[:6])}); use the same --set overrides, another --out, "
-                         f"or delete {path} to start over")
+    current = json.loads(json.dumps(configs_lib.to_dict(config_of(m))))
+    diff = [d for d in configs_lib.differences(r["config"], current)
+            if d[1] is not configs_lib.MISSING]  # a setting added to the code since keeps the run
+    if diff:
+      raise ValueError(f"{folder} holds {m} trained with another config (it differs at "
+                       f"{', '.join(k for k, _, _ in diff[:6])}); use that reproduction's --set overrides, another "
+                       f"--out, or delete {path} to start over")
   return {"methods": stored.get("methods", {}), "wall_s": float(stored.get("wall_s", 0.0))}
 
 
-def _config_key(cfg: configs_lib.RunConfig) -> str:
-  """What a method trains, without its name: two methods with one key are the same run."""
-  return json.dumps({**configs_lib.to_dict(cfg), "name": None}, sort_keys=True, default=str)
+def _config_key(cfg: configs_lib.RunConfig | dict) -> str:
+  """What a method trains, without its name: two methods with one key are the same run. ``cfg``: a config, or
+  its ``to_dict`` as stored in results.json."""
+  tree = cfg if isinstance(cfg, dict) else json.loads(json.dumps(configs_lib.to_dict(cfg)))
+  return json.dumps({**tree, "name": None}, sort_keys=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -391,14 +402,16 @@ def main(argv: list[str] | None = None) -> int:
              "scenario_sets": list(sets), "device": device_info(), "methods": {},
              "run": _run_key(args, sets, device_info()["name"])}
   try:
-    kept = _finished_methods(os.path.join(args.out, "results.json"), results["run"], cfgs)
+    kept = _finished_methods(os.path.join(args.out, "results.json"), results["run"],
+                             lambda m: cfgs[m] if m in cfgs else method_config(m, args.preset, args.overrides))
   except ValueError as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   results["methods"].update(kept["methods"])
   os.makedirs(args.out, exist_ok=True)
   t0 = time.time() - kept["wall_s"]
-  trained = {_config_key(cfgs[m]): m for m in kept["methods"] if m in cfgs}
+  # A config without its name -> the method that trained it (this call's or a kept one: not trained twice).
+  trained = {_config_key(r["config"]): m for m, r in kept["methods"].items() if not r.get("same_as")}
   for m, cfg in cfgs.items():
     if m in kept["methods"]:
       print(f"[reproduce] {m}: already in {args.out}/results.json with this config; kept", flush=True)

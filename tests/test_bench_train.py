@@ -52,3 +52,22 @@ def test_bad_benchmark_arguments_print_one_error_line(capsys):
   assert bench.main(["--suite", "train", "--config", "bogus"]) == 2
   err = capsys.readouterr().err
   assert err.startswith("error: unknown config 'bogus'") and "Traceback" not in err, err
+
+
+def test_a_dependencys_value_error_keeps_its_traceback():
+  """Only this repository's input checks become one error line; a ValueError from JAX itself is re-raised."""
+  import jax.numpy as jnp
+  import pytest
+
+  from experiments import bench
+
+  with pytest.raises(ValueError) as info:
+    jnp.split(jnp.ones(5), 2)
+  assert not bench._raised_here(info.value)
+  with pytest.raises(ValueError) as info:
+    _check_like_a_suite()
+  assert bench._raised_here(info.value)
+
+
+def _check_like_a_suite():
+  raise ValueError("--iters must be >= 1")

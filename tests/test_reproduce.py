@@ -142,8 +142,9 @@ def test_the_same_command_goes_on_from_the_methods_it_finished(tmp_path, capsys)
   run_args = argparse.Namespace(preset="smoke", seeds=2, trials=5, max_actions=20, time_limit_s=None)
   sets = {"hard": {"kind": "files", "scenarios": [argparse.Namespace(name="hard_00")]}}
   ours = _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0], [0.5]])
+  vpg = _fake_method(reproduce.method_config("vpg_target", "smoke", []), [[0.5], [0.5]])
   stored = {"preset": "smoke", "seeds": 2, "trials": 5, "max_actions": 20, "scenario_sets": ["hard"],
-            "device": device_info(), "methods": {"ours": ours}, "wall_s": 30.0,
+            "device": device_info(), "methods": {"ours": ours, "vpg_target": vpg}, "wall_s": 30.0,
             "run": reproduce._run_key(run_args, sets, device_info()["name"])}
   (out / "results.json").write_text(json.dumps(stored))
 
@@ -151,11 +152,21 @@ def test_the_same_command_goes_on_from_the_methods_it_finished(tmp_path, capsys)
   assert "ours: already in" in capsys.readouterr().out
   assert json.loads((out / "results.json").read_text())["methods"]["ours"] == json.loads(json.dumps(ours))
   assert (out / "tables.md").exists()
+  # A method of a kept method's configuration, asked for in a later call, is reported as that one, not trained.
+  assert reproduce.main(argv + ["--methods", "ablation_neither"]) == 0
+  assert "ablation_neither: the same configuration as vpg_target" in capsys.readouterr().out
+  neither = json.loads((out / "results.json").read_text())["methods"]["ablation_neither"]
+  assert neither["same_as"] == "vpg_target" and neither["evaluation"] == json.loads(json.dumps(vpg["evaluation"]))
+  assert not (out / "policies").exists()  # nothing trained
 
   assert reproduce.main([*argv[:7], "3", *argv[8:], "--methods", "ours"]) == 2  # --trials 3
   assert "holds a reproduction of other arguments (they differ at trials)" in capsys.readouterr().err
-  assert reproduce.main(argv + ["--methods", "ours", "--set", "train.num_iterations=6"]) == 2
+  # Other overrides are refused for every kept method, also one this call does not name.
+  assert reproduce.main(argv + ["--methods", "git", "--set", "train.num_iterations=6"]) == 2
   assert "holds ours trained with another config (it differs at train.num_iterations)" in capsys.readouterr().err
+  (out / "results.json").write_text(json.dumps({k: v for k, v in stored.items() if k != "run"}))
+  assert reproduce.main(argv + ["--methods", "ours"]) == 2
+  assert "was written before reproductions recorded their arguments" in capsys.readouterr().err
 
 
 def test_saved_policy_of_a_method_at_a_preset_reads_back_as_its_run(tmp_path):

@@ -142,6 +142,13 @@ def test_malformed_json_fails_clearly(tmp_path, objs, match):
   assert path in str(info.value)
 
 
+def test_a_stack_lifted_out_of_the_table_is_not_an_overlap(tmp_path):
+  """The overlap check reads the poses as written: lifting a block 5 mm out of the table must not count as
+  pressing it into the block resting on it."""
+  path = _json(tmp_path, [dict(GOOD, pos=[0, 0, 0.020]), dict(GOOD, pos=[0, 0, 0.070], target=False)])
+  assert len(sc.load_scenario(path).objects) == 2
+
+
 def test_json_syntax_error_names_line(tmp_path):
   path = _write(tmp_path, "bad.json", '{\n  "workspace": {"size": 0.448},\n  "objects": [\n    {"shape": "cube",,}\n  ]\n}\n')
   with pytest.raises(ValueError, match=r"bad.json: line 4: invalid JSON"):

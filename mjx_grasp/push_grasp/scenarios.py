@@ -198,8 +198,8 @@ def _world_parts(obj: ScenarioObject):
 def penetration_depth(a: ScenarioObject, b: ScenarioObject) -> float:
   """How deep (m) probe points of one object lie inside the other (0 = apart).
 
-  Approximate (probes sampled over both surfaces): enough to catch objects
-  placed into each other, not an exact convex-convex distance.
+  Approximate (probes sampled over both surfaces and inside each part): enough
+  to catch objects placed into each other, not an exact convex-convex distance.
   """
   deepest = 0.0
   for first, second in ((a, b), (b, a)):
@@ -290,28 +290,32 @@ def validate(scenario: Scenario, where: str = "",
                         f"{scenario.workspace_size}")
   if not scenario.objects:
     raise ScenarioError(f"{where}: the scene has no objects; add at least one")
-  fixed = []
+  written = []
   for i, obj in enumerate(scenario.objects):
     at = f"{where}: objects[{i}]"
     _check_shape(obj.shape, at)
-    obj = dataclasses.replace(
+    written.append(dataclasses.replace(
         obj, rgb=_check_rgb(obj.rgb, at),
         pos=_finite_triple(obj.pos, "pos", at, "give [x, y, z] in metres"),
         euler=_finite_triple(obj.euler, "euler", at, "give [rx, ry, rz] in radians"),
-        target=bool(obj.target))
+        target=bool(obj.target)))
+  # On the poses as written: lifting one object out of the table below can press it into one stacked on it.
+  overlaps = overlapping_pairs(dataclasses.replace(scenario, objects=tuple(written)),
+                               tolerance=MAX_OBJECT_PENETRATION)
+  if overlaps:
+    i, j, depth = max(overlaps, key=lambda p: p[2])
+    raise ScenarioError(f"{where}: objects[{i}] ({written[i].shape}) and objects[{j}] ({written[j].shape}) overlap "
+                        f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
+                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
+                        "pass into each other")
+  fixed = []
+  for i, obj in enumerate(written):
+    at = f"{where}: objects[{i}]"
     obj = _settle_on_table(obj, at, max_penetration)
     _check_in_workspace(obj, scenario.workspace_size, at)
     fixed.append(obj)
   _check_one_target(fixed, where, 'mark one object "target": true')
-  scenario = dataclasses.replace(scenario, objects=tuple(fixed))
-  overlaps = overlapping_pairs(scenario, tolerance=MAX_OBJECT_PENETRATION)
-  if overlaps:
-    i, j, depth = max(overlaps, key=lambda p: p[2])
-    raise ScenarioError(f"{where}: objects[{i}] ({fixed[i].shape}) and objects[{j}] ({fixed[j].shape}) overlap by "
-                        f"{depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
-                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
-                        "pass into each other")
-  return scenario
+  return dataclasses.replace(scenario, objects=tuple(fixed))
 
 
 # --------------------------------------------------------------- native JSON
