@@ -442,6 +442,12 @@ def added_since(stored: Any, current: Any) -> list[str]:
   return [key for key, old, _ in differences(stored, current) if old is MISSING]
 
 
+def changed_since(stored: Any, current: Any) -> list[tuple[str, Any, Any]]:
+  """`differences` but for settings added to the code since ``stored`` was written (`added_since`): what makes a
+  stored run another config's."""
+  return [d for d in differences(stored, current) if d[1] is not MISSING]
+
+
 def to_dict(cfg: Any) -> Any:
   """JSON-friendly nested dict of a config tree."""
   if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):

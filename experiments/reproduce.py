@@ -338,8 +338,7 @@ def _finished_methods(path: str, run_key: dict, config_of: Callable[[str], confi
                      f"another --out, or delete {path} to start over")
   for m, r in stored.get("methods", {}).items():
     current = json.loads(json.dumps(configs_lib.to_dict(config_of(m))))
-    diff = [d for d in configs_lib.differences(r["config"], current)
-            if d[1] is not configs_lib.MISSING]  # a setting added to the code since keeps the run
+    diff = configs_lib.changed_since(r["config"], current)  # a setting added to the code since keeps the run
     if diff:
       raise ValueError(f"{folder} holds {m} trained with another config (it differs at "
                        f"{', '.join(k for k, _, _ in diff[:6])}); use that reproduction's --set overrides, another "
@@ -398,9 +397,9 @@ def main(argv: list[str] | None = None) -> int:
   except (ValueError, FileNotFoundError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
+  device = device_info()
   results = {"preset": args.preset, "seeds": args.seeds, "trials": args.trials, "max_actions": args.max_actions,
-             "scenario_sets": list(sets), "device": device_info(), "methods": {},
-             "run": _run_key(args, sets, device_info()["name"])}
+             "scenario_sets": list(sets), "device": device, "methods": {}, "run": _run_key(args, sets, device["name"])}
   try:
     kept = _finished_methods(os.path.join(args.out, "results.json"), results["run"],
                              lambda m: cfgs[m] if m in cfgs else method_config(m, args.preset, args.overrides))

@@ -99,8 +99,8 @@ def run(
       stored = json.load(f)
     current = json.loads(json.dumps(config_dict))
     added = configs_lib.added_since(stored, current)
-    changed = [f"{key} (stored {old!r}, now {new!r})" for key, old, new in configs_lib.differences(stored, current)
-               if old is not configs_lib.MISSING]
+    changed = [f"{key} (stored {old!r}, now {new!r})"
+               for key, old, new in configs_lib.changed_since(stored, current)]
     if changed:
       raise RunFolderError(
           f"{out} holds a run of a different config, which differs at {'; '.join(changed[:6])}"

@@ -201,10 +201,15 @@ def penetration_depth(a: ScenarioObject, b: ScenarioObject) -> float:
   Approximate (probes sampled over both surfaces and inside each part): enough
   to catch objects placed into each other, not an exact convex-convex distance.
   """
+  return _parts_depth(_world_parts(a), _world_parts(b))
+
+
+def _parts_depth(parts_a: list, parts_b: list) -> float:
+  """`penetration_depth` of two objects' `_world_parts`."""
   deepest = 0.0
-  for first, second in ((a, b), (b, a)):
-    for probes, _, _ in _world_parts(first):
-      for _, normals, offsets in _world_parts(second):
+  for first, second in ((parts_a, parts_b), (parts_b, parts_a)):
+    for probes, _, _ in first:
+      for _, normals, offsets in second:
         signed = probes @ normals.T - offsets  # <= 0 inside each plane
         depth = -signed.max(axis=1)  # distance inside the part (if > 0)
         deepest = max(deepest, float(depth.max()))
@@ -214,10 +219,11 @@ def penetration_depth(a: ScenarioObject, b: ScenarioObject) -> float:
 def overlapping_pairs(scenario: Scenario, tolerance: float = 1e-3
                       ) -> list[tuple[int, int, float]]:
   """Pairs (i, j, depth) of objects that penetrate by more than `tolerance`."""
+  parts = [_world_parts(o) for o in scenario.objects]  # once per object, not once per pair
   out = []
   for i in range(len(scenario.objects)):
     for j in range(i + 1, len(scenario.objects)):
-      d = penetration_depth(scenario.objects[i], scenario.objects[j])
+      d = _parts_depth(parts[i], parts[j])
       if d > tolerance:
         out.append((i, j, d))
   return out
