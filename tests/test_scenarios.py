@@ -149,6 +149,20 @@ def test_a_stack_lifted_out_of_the_table_is_not_an_overlap(tmp_path):
   assert len(sc.load_scenario(path).objects) == 2
 
 
+def test_what_rests_on_a_lifted_object_goes_up_with_it(tmp_path):
+  """A cube 5 mm into the table is lifted onto it; the cube resting on it as written, and the one on that, must
+  rise with it (not be pressed 5 mm in), while a neighbour beside the stack stays where it was written."""
+  stack = [dict(GOOD, pos=[0, 0, 0.020]), dict(GOOD, pos=[0, 0, 0.070], target=False),
+           dict(GOOD, pos=[0.004, 0, 0.120], target=False), dict(GOOD, pos=[0.06, 0, 0.025], target=False)]
+  loaded = sc.load_scenario(_json(tmp_path, stack)).objects
+  assert [o.pos[2] for o in loaded] == pytest.approx([0.025, 0.075, 0.125, 0.025], abs=2e-4)
+  assert not sc.overlapping_pairs(sc.Scenario("s", 0.448, loaded), tolerance=5e-4)
+  # The same in a VPG text file (simulator frame, table at z = 0.001): bottom cube 4 mm into the table.
+  text = "4.obj 0.9 0.3 0.3 -0.5 0.0 0.022 0 0 0\n4.obj 0.3 0.9 0.3 -0.5 0.0 0.072 0 0 0\n"
+  loaded = sc.load_scenario(_write(tmp_path, "stack.txt", text)).objects
+  assert [o.pos[2] for o in loaded] == pytest.approx([0.025, 0.075], abs=2e-4)
+
+
 def test_json_syntax_error_names_line(tmp_path):
   path = _write(tmp_path, "bad.json", '{\n  "workspace": {"size": 0.448},\n  "objects": [\n    {"shape": "cube",,}\n  ]\n}\n')
   with pytest.raises(ValueError, match=r"bad.json: line 4: invalid JSON"):

@@ -12,7 +12,7 @@ relative to the workspace centre, table surface at z = 0. ``euler`` (radians)
 gives R = Rx(rx) Ry(ry) Rz(rz), applied to the shape's local frame
 (`objects.py`). Exactly one object has ``"target": true``. Objects settle by
 physics from the given pose; one whose lowest point is a few mm into the table
-is lifted to rest on it when loaded.
+is lifted to rest on it when loaded, and what rests on it goes up with it.
 
 VPG / GIT test-case text files (one object per line) are imported into the same
 `Scenario`:
@@ -71,6 +71,8 @@ MAX_TABLE_PENETRATION = 0.01
 # Two objects may sink this far into each other (m): rounding and settled poses; deeper, MuJoCo would throw them
 # apart on the first step.
 MAX_OBJECT_PENETRATION = 2e-3
+# An object carried up with the one it rests on may end this much deeper in it than written (m).
+CARRY_TOLERANCE = 1e-4
 # Footprints may poke this far past the workspace edge (m): rounding only.
 EDGE_TOLERANCE = 1e-3
 
@@ -270,6 +272,40 @@ def _settle_on_table(obj: ScenarioObject, where: str,
   return obj
 
 
+def _raised(obj: ScenarioObject, dz: float) -> ScenarioObject:
+  return dataclasses.replace(obj, pos=(obj.pos[0], obj.pos[1], obj.pos[2] + dz))
+
+
+def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
+                   max_penetration: float) -> list[ScenarioObject]:
+  """Lifts objects a few mm into the table onto it, and carries what rests on a lifted object up with it.
+
+  Lifting only the lowest object of a stack would press it into the one above by as much as it rose (up to
+  ``max_penetration``). Each object, taken from the lowest up, is raised as little as keeps it no deeper in every
+  object below it than it was as written (bisection along z; the relative pose as written is always such a lift).
+  """
+  lift = [_settle_on_table(o, w, max_penetration).pos[2] - o.pos[2] for o, w in zip(objs, wheres)]
+  if max(lift, default=0.0) > 0.0:
+    order = sorted(range(len(objs)), key=lambda i: float(world_vertices(objs[i])[:, 2].min()))
+    for k, i in enumerate(order):
+      for j in order[:k]:
+        if lift[j] <= lift[i]:
+          continue
+        allowed = penetration_depth(objs[i], objs[j]) + CARRY_TOLERANCE
+        below = _raised(objs[j], lift[j])
+        if penetration_depth(_raised(objs[i], lift[i]), below) <= allowed:
+          continue
+        low, high = lift[i], lift[j]
+        for _ in range(12):  # 10 mm / 2^12: a few micrometres
+          mid = 0.5 * (low + high)
+          if penetration_depth(_raised(objs[i], mid), below) <= allowed:
+            high = mid
+          else:
+            low = mid
+        lift[i] = high
+  return [_raised(o, dz) if dz else o for o, dz in zip(objs, lift)]
+
+
 def _check_in_workspace(obj: ScenarioObject, size: float, where: str) -> None:
   xy = world_vertices(obj)[:, :2]
   limit = size / 2 + EDGE_TOLERANCE
@@ -314,12 +350,10 @@ def validate(scenario: Scenario, where: str = "",
                         f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
                         f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
                         "pass into each other")
-  fixed = []
-  for i, obj in enumerate(written):
-    at = f"{where}: objects[{i}]"
-    obj = _settle_on_table(obj, at, max_penetration)
+  wheres = [f"{where}: objects[{i}]" for i in range(len(written))]
+  fixed = _rest_on_table(written, wheres, max_penetration)
+  for obj, at in zip(fixed, wheres):
     _check_in_workspace(obj, scenario.workspace_size, at)
-    fixed.append(obj)
   _check_one_target(fixed, where, 'mark one object "target": true')
   return dataclasses.replace(scenario, objects=tuple(fixed))
 
@@ -452,7 +486,7 @@ def _from_text(path: str, vpg_target_index: int, max_penetration: float) -> Scen
   layout = ("mesh.obj r g b x y z rx ry rz" if is_vpg
             else "<colour-name|block> mesh.obj x y z rx ry rz")
   fmt = "VPG" if is_vpg else "GIT"
-  objs, numbers = [], []
+  objs, wheres = [], []
   for number, tokens in lines:
     where = f"{path}: line {number}"
     expected = 10 if is_vpg else 8
@@ -480,11 +514,12 @@ def _from_text(path: str, vpg_target_index: int, max_penetration: float) -> Scen
                             "workspace x in [-0.724, -0.276], y in [-0.224, 0.224]; "
                             "move it inside")
     if obj is not None:
-      objs.append(_settle_on_table(obj, where, max_penetration))
-      numbers.append(number)
+      objs.append(obj)
+      wheres.append(where)
   if not objs:
     raise ScenarioError(f"{path}: every object lies outside the workspace "
                         "x in [-0.724, -0.276], y in [-0.224, 0.224]")
+  objs = _rest_on_table(objs, wheres, max_penetration)
   if is_vpg:
     if not 0 <= vpg_target_index < len(objs):
       raise ScenarioError(f"{path}: vpg_target_index {vpg_target_index} but the "
