@@ -80,28 +80,6 @@ def end_reason(state: Any, max_no_change: int, max_actions: int) -> jax.Array:
   return jnp.where(state.done, reason, 0)
 
 
-def _quat_mul(a, b):
-  aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
-  bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
-  return jnp.stack([aw * bw - ax * bx - ay * by - az * bz,
-                    aw * bx + ax * bw + ay * bz - az * by,
-                    aw * by - ax * bz + ay * bw + az * bx,
-                    aw * bz + ax * by - ay * bx + az * bw], axis=-1)
-
-
-def jitter_poses(rng, slot_pos, slot_quat, active, cfg: EvalConfig):
-  """Perturbs the active slots' x, y and yaw (one trial's physics randomness)."""
-  k_xy, k_yaw = jax.random.split(rng)
-  n = slot_pos.shape[0]
-  shift = cfg.position_jitter * jax.random.normal(k_xy, (n, 2))
-  yaw = cfg.yaw_jitter * jax.random.normal(k_yaw, (n,))
-  half = 0.5 * yaw
-  dq = jnp.stack([jnp.cos(half), jnp.zeros(n), jnp.zeros(n), jnp.sin(half)], -1)
-  pos = slot_pos.at[:, :2].add(jnp.where(active[:, None], shift, 0.0))
-  quat = jnp.where(active[:, None], _quat_mul(dq, slot_quat), slot_quat)
-  return pos, quat
-
-
 def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
                             ) -> Callable:
   """Builds ``evaluate(policy_params, rng, slots, trials) -> per-trial results``.
@@ -134,9 +112,9 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     pos, quat, rgb, act, tgt = map(rep, (slot_pos, slot_quat, slot_rgb, active,
                                          target_slot))
     keys = jax.random.split(rng, s * trials)
-    pos, quat = jax.vmap(lambda k, p, q, a: jitter_poses(k, p, q, a, cfg))(
-        keys, pos, quat, act)
-    state = jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
+    # Each trial: the scene with every object shifted and turned a little (its own physics randomness).
+    state = jax.vmap(lambda *a: env.reset_to(*a, position_jitter=cfg.position_jitter, yaw_jitter=cfg.yaw_jitter)
+                     )(keys, pos, quat, rgb, act, tgt)
     b = s * trials
     zeros_f = jnp.zeros((b,), jnp.float32)
     def ends(st):

@@ -10,7 +10,8 @@ scene -> heightmaps -> reward.
   With ``EnvConfig.scenario_dir`` a share of resets instead starts from one of
   its scenes (colours as a drop's), turned and moved as a whole.
 * ``reset_to(rng, slot_pos, slot_quat, slot_rgb, active, target_slot)`` starts
-  from a given scene (scenario files), also settled by physics.
+  from a given scene (scenario files), also settled by physics; its
+  ``position_jitter`` / ``yaw_jitter`` make each start a different trial.
 * ``step(state, action, rng, reward_weights)`` executes one push or grasp by
   physics (`primitives.execute`), parks objects that left the workspace
   (pushed off, or lifted out by a successful grasp), renders and rewards.
@@ -244,13 +245,18 @@ class PushGraspEnv:
     return self._start(pos, quat, slot_rgb, active, target)
 
   def reset_to(self, rng: jax.Array, slot_pos, slot_quat, slot_rgb, active,
-               target_slot) -> EnvState:
+               target_slot, position_jitter: float = 0.0, yaw_jitter: float = 0.0) -> EnvState:
     """Starts from a given scene (e.g. `scenarios.scenario_to_slots`).
 
-    ``rng`` is unused by the deterministic physics, kept for a uniform API.
+    ``position_jitter`` (m) and ``yaw_jitter`` (rad), the stds of a random shift and turn of every object drawn
+    from ``rng`` (`scene.jitter_object_poses`), make one scene many trials; with both 0 (default) ``rng`` is
+    unused, the physics being deterministic.
     """
-    del rng
-    return self._start(jnp.asarray(slot_pos), jnp.asarray(slot_quat),
+    slot_pos, slot_quat = jnp.asarray(slot_pos), jnp.asarray(slot_quat)
+    if position_jitter or yaw_jitter:
+      slot_pos, slot_quat = scene_lib.jitter_object_poses(rng, slot_pos, slot_quat, jnp.asarray(active, bool),
+                                                          position_jitter, yaw_jitter)
+    return self._start(slot_pos, slot_quat,
                        jnp.asarray(slot_rgb, jnp.float32),
                        jnp.asarray(active, bool),
                        jnp.asarray(target_slot, jnp.int32))

@@ -502,6 +502,20 @@ def turn_quat(quat: jax.Array, yaw: jax.Array) -> jax.Array:
   return c * quat + s * jnp.stack([-z, -y, x, w], -1)
 
 
+def jitter_object_poses(rng: jax.Array, pos: jax.Array, quat: jax.Array, active: jax.Array,
+                        position_std: float, yaw_std: float) -> tuple[jax.Array, jax.Array]:
+  """Shifts the active objects' x, y (normal, std ``position_std`` m) and turns them about z (std ``yaw_std`` rad).
+
+  ``pos`` (N, 3), ``quat`` (N, 4), ``active`` (N,) bool; inactive (parked) slots stay where they are.
+  """
+  k_xy, k_yaw = jax.random.split(rng)
+  n = pos.shape[0]
+  shift = position_std * jax.random.normal(k_xy, (n, 2))
+  yaw = yaw_std * jax.random.normal(k_yaw, (n,))
+  pos = pos.at[:, :2].add(jnp.where(active[:, None], shift, 0.0))
+  return pos, jnp.where(active[:, None], turn_quat(quat, yaw), quat)
+
+
 def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
                       ) -> tuple[jax.Array, jax.Array, jax.Array]:
   """Random drop poses for ``num_objects`` random slots of the pool.
