@@ -18,7 +18,8 @@ scenes) in one jitted batch per seed. Writes into DIR:
 * ``training_curves.png``: the training curves of all methods (the paper's
   Fig. 5);
 * ``policies/<method>/seed_<s>/``: each trained policy, saved before it is
-  evaluated, as a run folder for ``experiments.evaluate --checkpoint``.
+  evaluated, as a run folder for ``experiments.evaluate --checkpoint``; a
+  method of the same configuration as another (``same_as``) is a link to it.
 
 ``--preset`` scales every method down alike (``cpu``: the ``cpu`` config's
 small network, 64 x 64 heightmaps and few iterations; ``smoke``: a few
@@ -353,6 +354,19 @@ def _config_key(cfg: configs_lib.RunConfig | dict) -> str:
   return json.dumps({**tree, "name": None}, sort_keys=True)
 
 
+def _link_policies(policies: str, method: str, same: str) -> None:
+  """``policies/<method>`` -> ``<same>`` (a relative link): the one trained policy answers to both names."""
+  link = os.path.join(policies, method)
+  if not os.path.isdir(os.path.join(policies, same)):
+    return  # nothing of ``same``'s was saved here (e.g. results.json copied from elsewhere)
+  if os.path.islink(link):
+    os.remove(link)
+  elif os.path.exists(link):
+    print(f"[reproduce] {method}: {link} exists and is not a link; left as it is", flush=True)
+    return
+  os.symlink(same, link)
+
+
 def main(argv: list[str] | None = None) -> int:
   parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--out", required=True)
@@ -414,12 +428,15 @@ def main(argv: list[str] | None = None) -> int:
   for m, cfg in cfgs.items():
     if m in kept["methods"]:
       print(f"[reproduce] {m}: already in {args.out}/results.json with this config; kept", flush=True)
+      if kept["methods"][m].get("same_as"):
+        _link_policies(os.path.join(args.out, "policies"), m, kept["methods"][m]["same_as"])
       continue
     same = trained.get(_config_key(cfg))
     if same is not None:  # e.g. ablation_neither is vpg_target here: train and evaluate it once
       print(f"[reproduce] {m}: the same configuration as {same}; its results are {same}'s", flush=True)
       results["methods"][m] = {**results["methods"][same], "description": METHODS[m][1],
                                "config": configs_lib.to_dict(cfg), "same_as": same}
+      _link_policies(os.path.join(args.out, "policies"), m, same)
     else:
       results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions,
                                          args.time_limit_s, policy_dir=os.path.join(args.out, "policies", m))

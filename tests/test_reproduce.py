@@ -7,6 +7,7 @@ a whole reproduction of even the smoke preset compiles for ~10 min on 2 CPU core
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -152,12 +153,19 @@ def test_the_same_command_goes_on_from_the_methods_it_finished(tmp_path, capsys)
   assert "ours: already in" in capsys.readouterr().out
   assert json.loads((out / "results.json").read_text())["methods"]["ours"] == json.loads(json.dumps(ours))
   assert (out / "tables.md").exists()
-  # A method of a kept method's configuration, asked for in a later call, is reported as that one, not trained.
+  # A method of a kept method's configuration, asked for in a later call, is reported as that one, not trained;
+  # its policies folder is a link to that one's.
+  (out / "policies" / "vpg_target" / "seed_0").mkdir(parents=True)
   assert reproduce.main(argv + ["--methods", "ablation_neither"]) == 0
   assert "ablation_neither: the same configuration as vpg_target" in capsys.readouterr().out
+  os.remove(out / "policies" / "ablation_neither")
+  assert reproduce.main(argv + ["--methods", "ablation_neither"]) == 0  # kept, and its link made again
+  assert "ablation_neither: already in" in capsys.readouterr().out
   neither = json.loads((out / "results.json").read_text())["methods"]["ablation_neither"]
   assert neither["same_as"] == "vpg_target" and neither["evaluation"] == json.loads(json.dumps(vpg["evaluation"]))
-  assert not (out / "policies").exists()  # nothing trained
+  assert sorted(p.name for p in (out / "policies").iterdir()) == ["ablation_neither", "vpg_target"]  # none trained
+  assert os.readlink(out / "policies" / "ablation_neither") == "vpg_target"
+  assert (out / "policies" / "ablation_neither" / "seed_0").is_dir()
 
   assert reproduce.main([*argv[:7], "3", *argv[8:], "--methods", "ours"]) == 2  # --trials 3
   assert "holds a reproduction of other arguments (they differ at trials)" in capsys.readouterr().err
