@@ -106,7 +106,8 @@ def _env_config(resolution: int, reward: str = "dense", **kw: Any) -> Any:
 
 
 def _paper_net(**kw: Any) -> Any:
-  """ResNet-50 Q-networks in bfloat16 (+ CAM unless ``cam=False``), two trunks unless ``shared_trunk=True``."""
+  """ResNet-50 Q-networks in bfloat16 (+ CAM unless ``cam=False``), two trunks unless ``shared_trunk=True``; ``kw``
+  overrides (the baselines' DenseNet-121)."""
   from networks.q_maps import QNetConfig
 
   # 32 scenes (1,024 canvases of 320 x 320) per acting call, and 32 samples per learner microbatch below: all 256
@@ -198,14 +199,17 @@ def grasping_only() -> RunConfig:
 
 
 def vpg_target() -> RunConfig:
-  """Baseline VPG-Target: target mask, VPG's sparse reward, no attention."""
-  train = _paper_train(env=_env_config(224, reward="sparse"), network=_paper_net(cam=False))
+  """Baseline VPG-Target: VPG's networks (per primitive a DenseNet-121 on colour + target mask and one on depth),
+  VPG's sparse reward."""
+  train = _paper_train(env=_env_config(224, reward="sparse"),
+                       network=_paper_net(arch="densenet121", cam=False, streams="colour_depth"))
   return dataclasses.replace(paper(), name="vpg_target", train=train)
 
 
 def git() -> RunConfig:
-  """Baseline GIT-style: dense reward, no attention, one shared trunk with two heads."""
-  train = _paper_train(network=_paper_net(cam=False, shared_trunk=True, head="git"))
+  """Baseline GIT-style: dense reward, one DenseNet-121 shared by both primitives on colour + depth + target mask,
+  GIT's 3x3 heads."""
+  train = _paper_train(network=_paper_net(arch="densenet121", cam=False, shared_trunk=True, head="git"))
   return dataclasses.replace(paper(), name="git", train=train)
 
 

@@ -46,7 +46,7 @@ from experiments.evaluate import check_workspace, ends_summary, save_policy, sce
 # first four; Table 4 ablates attention and the dense reward.
 METHODS = {
     "grasping_only": ("grasping_only", "Grasping-only: grasp Q map only, never pushes"),
-    "vpg_target": ("vpg_target", "VPG-Target: target mask, VPG's sparse reward, no attention"),
+    "vpg_target": ("vpg_target", "VPG-Target: VPG's colour and depth trunks, target mask, VPG's sparse reward"),
     "git": ("git", "GIT-style: dense reward, no attention, one shared trunk"),
     "ours": ("ours", "Ours (paper): attention (CAM) + dense reward, two networks"),
     "ablation_dense_no_attention": ("ablation_dense_no_attention", "dense reward without attention"),
@@ -56,9 +56,9 @@ TABLE2_METHODS = ("grasping_only", "vpg_target", "git", "ours")
 ABLATION_METHODS = ("ours", "ablation_dense_no_attention", "ablation_neither")
 
 # What a preset keeps from its base config: network size, heightmap, batch and
-# schedule. The method-defining fields (reward variant, cam, shared trunk, head,
+# schedule (the trunk arch too). The method-defining fields (reward variant, cam, shared trunk, head, streams,
 # grasping_only) come from the method's own config.
-METHOD_FIELDS_NETWORK = ("cam", "shared_trunk", "head")
+METHOD_FIELDS_NETWORK = ("cam", "shared_trunk", "head", "streams")
 
 
 def method_config(method: str, preset: str, overrides: list[str]) -> configs_lib.RunConfig:
@@ -432,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         _link_policies(os.path.join(args.out, "policies"), m, kept["methods"][m]["same_as"])
       continue
     same = trained.get(_config_key(cfg))
-    if same is not None:  # e.g. ablation_neither is vpg_target here: train and evaluate it once
+    if same is not None:  # two methods that differ only in their name: train and evaluate once
       print(f"[reproduce] {m}: the same configuration as {same}; its results are {same}'s", flush=True)
       results["methods"][m] = {**results["methods"][same], "description": METHODS[m][1],
                                "config": configs_lib.to_dict(cfg), "same_as": same}

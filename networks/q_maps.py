@@ -37,8 +37,9 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from networks import chunks, rotation
-from networks.resnet import ARCHS, ResNetTrunk, conv, norm_layer
+from networks import chunks, densenet, resnet, rotation
+from networks.densenet import DenseNetTrunk
+from networks.resnet import ResNetTrunk, conv, norm_layer
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -48,6 +49,13 @@ MASK_MEAN = 0.5
 MASK_STD = 0.5
 
 HEADS = ("vpg", "git")
+# Trunk depths: the ResNets (CAM-capable) and VPG / GIT's DenseNet-121.
+ARCHS = {**resnet.ARCHS, **densenet.ARCHS}
+# "joint": one trunk sees all five channels; "colour_depth": VPG's two trunks per network, one on the colour image
+# (with the target mask, which is a segmentation of it) and one on the depth heightmap, features concatenated.
+STREAMS = ("joint", "colour_depth")
+COLOUR_STREAM_CHANNELS = (0, 1, 2, 4)  # r, g, b, mask of the [r, g, b, depth, mask] canvas
+DEPTH_STREAM_CHANNELS = (3,)
 NORMS = ("batch", "group")
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 
@@ -57,9 +65,13 @@ class QNetConfig:
   """Static settings of the push / grasp Q-networks.
 
   Attributes:
-    arch: trunk depth, one of `networks.resnet.ARCHS` ("resnet50" is the paper's; "resnet18", "tiny" for CPU).
+    arch: trunk depth, one of `ARCHS`: the ResNets of `networks.resnet` ("resnet50" is the paper's; "resnet18",
+      "tiny" for CPU) or "densenet121" (`networks.densenet`, VPG's and GIT's trunk; no CAM).
     base_width: channels of the stem / first stage; None uses the arch default (64, or 8 for "tiny").
-    cam: channel attention in every residual block (the paper's method); False is the ablation.
+    cam: channel attention in every residual block (the paper's method); False is the ablation. A DenseNet has no
+      residual blocks: it needs False.
+    streams: "joint" (one trunk on all five channels) or "colour_depth" (VPG: per network a colour + mask trunk
+      and a depth trunk, features concatenated before the head).
     cam_reduction: reduction ratio r of the CAM's shared MLP.
     head: "vpg" (norm-ReLU-1x1 conv to 64-ReLU-1x1 conv to 1) or "git" (the same with 3x3 convs and a norm before
       the last ReLU).
@@ -82,6 +94,7 @@ class QNetConfig:
   cam: bool = True
   cam_reduction: int = 16
   head: str = "vpg"
+  streams: str = "joint"
   shared_trunk: bool = False
   num_rotations: int = 16
   compute_dtype: str = "float32"
@@ -101,6 +114,11 @@ class QNetConfig:
       raise ValueError(f"QNetConfig.cam_reduction={self.cam_reduction!r} must be a positive int (paper: 16)")
     if self.head not in HEADS:
       raise ValueError(f"QNetConfig.head={self.head!r} is unknown; use one of {HEADS}")
+    if self.streams not in STREAMS:
+      raise ValueError(f"QNetConfig.streams={self.streams!r} is unknown; use one of {STREAMS}")
+    if self.cam and self.arch in densenet.ARCHS:
+      raise ValueError(f"QNetConfig.cam=True needs a ResNet arch: channel attention sits on residual branches, and "
+                       f"arch={self.arch!r} has none; set cam=False or use one of {sorted(resnet.ARCHS)}")
     if (not isinstance(self.num_rotations, int) or self.num_rotations < 2 or self.num_rotations % 2):
       raise ValueError(f"QNetConfig.num_rotations={self.num_rotations!r} must be an even int >= 2 (grasps k and "
                        "k + R/2 are the same grasp); the paper uses 16")
@@ -114,7 +132,8 @@ class QNetConfig:
       raise ValueError(f"QNetConfig.bn_momentum={self.bn_momentum!r} must be in [0, 1)")
     native = ARCHS[self.arch].native_stride
     if self.output_stride is not None:
-      valid = [s for s in (4, 8, 16, 32, 64) if s <= native]
+      # Dilating the last stages is built for the ResNets only.
+      valid = [s for s in (4, 8, 16, 32, 64) if s <= native] if self.arch in resnet.ARCHS else [native]
       if self.output_stride not in valid:
         raise ValueError(f"QNetConfig.output_stride={self.output_stride!r} is not possible for arch "
                          f"{self.arch!r}; use one of {valid} or None (native {native})")
@@ -175,17 +194,27 @@ class QMapModel(nn.Module):
   @nn.compact
   def __call__(self, x: jax.Array, train: bool) -> tuple[jax.Array, jax.Array]:
     cfg = self.cfg
-    trunk_kw = dict(arch=cfg.arch, base_width=cfg.width, output_stride=cfg.stride, norm=cfg.norm,
-                    norm_groups=cfg.norm_groups, bn_momentum=cfg.bn_momentum, cam=cfg.cam,
-                    cam_reduction=cfg.cam_reduction, dtype=cfg.dtype, param_dtype=jnp.float32)
     head_kw = dict(kind=cfg.head, norm=cfg.norm, norm_groups=cfg.norm_groups, bn_momentum=cfg.bn_momentum,
                    dtype=cfg.dtype)
+
+    def trunk(name: str) -> nn.Module:
+      kw = dict(arch=cfg.arch, base_width=cfg.width, norm=cfg.norm, norm_groups=cfg.norm_groups,
+                bn_momentum=cfg.bn_momentum, dtype=cfg.dtype, param_dtype=jnp.float32, name=name)
+      if cfg.arch in densenet.ARCHS:
+        return DenseNetTrunk(**kw)
+      return ResNetTrunk(output_stride=cfg.stride, cam=cfg.cam, cam_reduction=cfg.cam_reduction, **kw)
+
+    def features(prefix: str) -> jax.Array:
+      if cfg.streams == "joint":
+        return trunk(f"{prefix}trunk")(x, train)
+      colour = trunk(f"{prefix}colour_trunk")(x[..., list(COLOUR_STREAM_CHANNELS)], train)
+      depth = trunk(f"{prefix}depth_trunk")(x[..., list(DEPTH_STREAM_CHANNELS)], train)
+      return jnp.concatenate([colour, depth], axis=-1)
+
     if cfg.shared_trunk:
-      features = ResNetTrunk(name="trunk", **trunk_kw)(x, train)
-      push_features = grasp_features = features
+      push_features = grasp_features = features("")
     else:
-      push_features = ResNetTrunk(name="push_trunk", **trunk_kw)(x, train)
-      grasp_features = ResNetTrunk(name="grasp_trunk", **trunk_kw)(x, train)
+      push_features, grasp_features = features("push_"), features("grasp_")
     q_push = QHead(name="push_head", **head_kw)(push_features, train)
     q_grasp = QHead(name="grasp_head", **head_kw)(grasp_features, train)
     return q_push, q_grasp

@@ -12,6 +12,8 @@ import pytest
 from networks import chunks, rotation
 from networks.attention import ChannelAttention, cam_param_count
 from networks.q_maps import QNetConfig, make_q_network
+from networks.densenet import ARCHS as DENSE_ARCHS
+from networks.densenet import DenseNetTrunk
 from networks.resnet import ARCHS, count_params
 
 SIZE = 32  # heightmap side for the tiny networks
@@ -52,6 +54,9 @@ def tiny():
     (dict(rotation_padding="reflect"), "rotation_padding"),
     (dict(base_width=0), "base_width"),
     (dict(scenes_per_call=-1), "scenes_per_call"),
+    (dict(streams="rgbd"), "streams"),
+    (dict(arch="densenet121"), "cam=True needs a ResNet arch"),
+    (dict(arch="densenet121", cam=False, output_stride=16), "output_stride"),
 ])
 def test_config_rejects_bad_fields(kwargs, field):
   with pytest.raises(ValueError, match=field):
@@ -193,7 +198,8 @@ def test_q_maps_of_symmetric_input_are_rotated_copies(tiny):
     QNetConfig(arch="tiny", head="git", shared_trunk=True),
     QNetConfig(arch="tiny", cam=False, rotation_padding="edge", output_stride=4),
     QNetConfig(arch="tiny", compute_dtype="bfloat16", num_rotations=8),
-], ids=["batchnorm", "git-shared", "nocam-edge-os4", "bf16-R8"])
+    QNetConfig(arch="tiny", cam=False, streams="colour_depth"),
+], ids=["batchnorm", "git-shared", "nocam-edge-os4", "bf16-R8", "vpg-streams"])
 def test_output_shapes_for_configs(cfg):
   net = make_q_network(cfg, SIZE)
   variables = net.init(jax.random.PRNGKey(0))
@@ -208,10 +214,11 @@ def test_output_shapes_for_configs(cfg):
     assert q.shape == (2, r, SIZE, SIZE) and q.dtype == jnp.float32
     assert bool(jnp.all(jnp.isfinite(q)))
   params = variables["params"]
+  trunks = ("trunk",) if cfg.streams == "joint" else ("colour_trunk", "depth_trunk")
   if cfg.shared_trunk:
-    assert set(params) == {"trunk", "push_head", "grasp_head"}
+    assert set(params) == {*trunks, "push_head", "grasp_head"}
   else:
-    assert set(params) == {"push_trunk", "grasp_trunk", "push_head", "grasp_head"}
+    assert set(params) == {f"{net}_{t}" for net in ("push", "grasp") for t in trunks} | {"push_head", "grasp_head"}
     assert not np.allclose(q_push, q_grasp)  # two separately initialised networks
   (qp, qg), new_vars = net.apply_rotations(variables, colour, depth, mask, jnp.array([[0, r // 2], [1, 3]]), True)
   assert qp.shape == qg.shape == (2, 2, SIZE, SIZE)
@@ -252,6 +259,56 @@ def test_resnet50_trunk_param_count():
   assert count_params(trunk) - without_cam == expected_cam == 2_530_992
   assert net.padded_size == 320 and net.feature_size == 10  # 224 * sqrt(2) = 316.8 -> 320
   assert count_params(params["grasp_trunk"]) == count_params(trunk)
+
+
+def test_densenet121_trunk_is_torchvisions():
+  trunk = DenseNetTrunk(norm="batch")
+  variables = jax.eval_shape(lambda: trunk.init(jax.random.PRNGKey(0), jnp.zeros((1, 64, 64, 3)), False))
+  # torchvision's densenet121 has 7,978,856 params; minus the 1024 x 1000 classifier (1,025,000).
+  assert count_params(variables["params"]) == 6_953_856
+  out = jax.eval_shape(lambda v: trunk.apply(v, jnp.zeros((1, 320, 320, 3)), False), variables)
+  assert out.shape == (1, 10, 10, 1024) and DENSE_ARCHS["densenet121"].native_stride == 32
+  # In the Q-network: VPG's colour + mask and depth trunks, per primitive.
+  net = make_q_network(QNetConfig(arch="densenet121", cam=False, streams="colour_depth"), 224)
+  params = jax.eval_shape(net.init, jax.random.PRNGKey(0))["params"]
+  assert count_params(params["push_colour_trunk"]) == 6_953_856 + 7 * 7 * 64  # a 4th (mask) stem channel
+  assert count_params(params["push_depth_trunk"]) == 6_953_856 - 2 * 7 * 7 * 64  # one stem channel
+  assert (net.padded_size, net.feature_size) == (320, 10)
+
+
+def test_densenet_cells_stay_centred():
+  """Output cell (i, j) of a stride-s trunk must be centred on input pixel (s i, s j), as `rotation` assumes (the
+  ResNets' symmetric padding). With every kernel an average and the norms identities the trunk is a positive map
+  that commutes with flips about a centred cell: a bump on pixel (64, 64) of a 129 x 129 input must give a 5 x 5
+  output symmetric about cell (2, 2). torchvision's 2 x 2 transition pools would put the cells 14 pixels off."""
+  trunk = DenseNetTrunk(norm="batch")
+  rows, cols = np.indices((129, 129))
+  bump = np.exp(-((rows - 64) ** 2 + (cols - 64) ** 2) / (2 * 20.0 ** 2))
+  x = jnp.asarray(np.broadcast_to(bump[None, :, :, None], (1, 129, 129, 3)), jnp.float32)
+  variables = trunk.init(jax.random.PRNGKey(0), x, False)
+
+  def averaging(path, leaf):
+    return jnp.full_like(leaf, 1.0 / math.prod(leaf.shape[:-1])) if path[-1].key == "kernel" else leaf
+
+  variables = {**variables, "params": jax.tree_util.tree_map_with_path(averaging, variables["params"])}
+  out = np.asarray(trunk.apply(variables, x, False)[0].sum(-1))
+  assert out.shape == (5, 5) and out.min() > 0
+  np.testing.assert_allclose(out, out[::-1, ::-1], rtol=1e-5)
+  np.testing.assert_allclose(out, out.T, rtol=1e-5)
+  assert out.argmax() == 12  # the centre cell
+
+
+def test_colour_depth_streams_see_their_own_channels():
+  """VPG's layout: the colour trunk reads r, g, b and the mask, the depth trunk only the depth."""
+  net = make_q_network(QNetConfig(arch="tiny", cam=False, streams="colour_depth"), SIZE)
+  variables = net.init(jax.random.PRNGKey(0))
+  colour, depth, mask = _obs(np.random.default_rng(1), 1)
+  params = variables["params"]
+  assert params["push_colour_trunk"]["stem_conv"]["kernel"].shape[2] == 4
+  assert params["push_depth_trunk"]["stem_conv"]["kernel"].shape[2] == 1
+  base = net.apply(variables, colour, depth, mask)
+  for changed in ((1 - colour, depth, mask), (colour, depth + 0.02, mask), (colour, depth, 1 - mask)):
+    assert not np.allclose(net.apply(variables, *changed)[0], base[0])  # every input reaches the Q maps
 
 
 def test_cam_off_changes_only_cam(tiny):

@@ -26,16 +26,21 @@ def test_method_configs_keep_their_method_at_the_preset_scale():
   assert cfgs["ours"].train.network.cam and cfgs["ours"].train.env.reward.variant == "dense"
   assert cfgs["grasping_only"].train.grasping_only and not cfgs["ours"].train.grasping_only
   assert not cfgs["vpg_target"].train.network.cam and cfgs["vpg_target"].train.env.reward.variant == "sparse"
+  assert cfgs["vpg_target"].train.network.streams == "colour_depth"  # VPG's colour and depth trunks
   assert cfgs["git"].train.network.shared_trunk and cfgs["git"].train.network.head == "git"
   assert not cfgs["ablation_dense_no_attention"].train.network.cam
   assert cfgs["ablation_dense_no_attention"].train.env.reward.variant == "dense"
   assert cfgs["ablation_neither"].train.env.reward.variant == "sparse"
-  # Only VPG-Target and the "neither" ablation are the same run here (VPG's own DenseNet trunks are not built):
-  # reproduce trains that configuration once and reports it under both names.
-  keys = {}
-  for m, cfg in cfgs.items():
-    keys.setdefault(reproduce._config_key(cfg), []).append(m)
-  assert sorted(sorted(v) for v in keys.values() if len(v) > 1) == [["ablation_neither", "vpg_target"]]
+  # No two methods train the same thing; VPG-Target without its two streams is the "neither" ablation, and
+  # reproduce would then train that configuration once and report it under both names.
+  def same_runs(overrides):
+    keys = {}
+    for m in reproduce.METHODS:
+      keys.setdefault(reproduce._config_key(reproduce.method_config(m, "smoke", overrides)), []).append(m)
+    return sorted(sorted(v) for v in keys.values() if len(v) > 1)
+
+  assert same_runs([]) == []
+  assert same_runs(["train.network.streams=joint"]) == [["ablation_neither", "vpg_target"]]
   # Overrides apply to every method, and are validated.
   assert reproduce.method_config("git", "smoke", ["train.num_iterations=6"]).train.num_iterations == 6
   with pytest.raises(ValueError, match="train.num_scenez"):
@@ -138,12 +143,14 @@ def test_the_same_command_goes_on_from_the_methods_it_finished(tmp_path, capsys)
   (hard / "hard_00.json").write_text(json.dumps({"objects": [cube]}))
   out = tmp_path / "r"
   out.mkdir()
+  # With one stream VPG-Target is the "neither" ablation, for the same-configuration branch below.
+  joint = ["train.network.streams=joint"]
   argv = ["--out", str(out), "--preset", "smoke", "--seeds", "2", "--trials", "5", "--random-scenes", "0",
-          "--scenarios", str(tmp_path / "scenarios")]
+          "--scenarios", str(tmp_path / "scenarios"), "--set", *joint]
   run_args = argparse.Namespace(preset="smoke", seeds=2, trials=5, max_actions=20, time_limit_s=None)
   sets = {"hard": {"kind": "files", "scenarios": [argparse.Namespace(name="hard_00")]}}
-  ours = _fake_method(reproduce.method_config("ours", "smoke", []), [[1.0], [0.5]])
-  vpg = _fake_method(reproduce.method_config("vpg_target", "smoke", []), [[0.5], [0.5]])
+  ours = _fake_method(reproduce.method_config("ours", "smoke", joint), [[1.0], [0.5]])
+  vpg = _fake_method(reproduce.method_config("vpg_target", "smoke", joint), [[0.5], [0.5]])
   stored = {"preset": "smoke", "seeds": 2, "trials": 5, "max_actions": 20, "scenario_sets": ["hard"],
             "device": device_info(), "methods": {"ours": ours, "vpg_target": vpg}, "wall_s": 30.0,
             "run": reproduce._run_key(run_args, sets, device_info()["name"])}
