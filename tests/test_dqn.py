@@ -81,6 +81,50 @@ def test_chunks_learn_with_finite_loss_and_fill_replay(toy):
   assert np.all(np.isin(stored.primitive[:8], [0, 1]))
 
 
+def test_targets_bootstrap_through_time_limits_and_blow_ups_are_not_stored(toy):
+  """The replay's ``done`` says "no bootstrap": 1 where the target was grasped (the episode ended), 0 where the
+  toy's action limit only cut the episode short; and a primitive whose physics blew up is not stored at all."""
+  cfg, env, trainer, hp = toy
+  state = trainer.init(jax.random.PRNGKey(0), hp)
+  metrics = []
+  for _ in range(4):  # 8 actions per scene: every episode of the toy (5 actions at most) has ended once
+    state, m = trainer.run_chunk(state, hp)
+    metrics.append(m)
+  stored = jax.device_get(state.replay.storage)
+  n = int(state.replay.size)
+  assert n == 8 * cfg.train.num_scenes
+  ended = sum(float(np.sum(m["episodes_done"])) for m in metrics)
+  grasped = int(np.sum(stored.reward[:n] == 1.0))
+  assert ended > grasped  # some episodes were truncated ...
+  np.testing.assert_array_equal(stored.done[:n], (stored.reward[:n] == 1.0).astype(np.float32))  # ... and bootstrap
+
+  # The toy world's physics "blows up" on the 3rd action of every episode (a traced setting: same program).
+  blow_up = configs.make_hparams(dataclasses.replace(cfg, hparams=dataclasses.replace(
+      cfg.hparams, reward_weights=(("physics_fail_at", 3.0),))), env)
+  state = trainer.init(jax.random.PRNGKey(0), blow_up)
+  failures = 0.0
+  for _ in range(2):
+    state, m = trainer.run_chunk(state, blow_up)
+    failures += float(np.sum(m["physics_failures"]))
+  assert failures > 0 and int(state.replay.size) == 4 * cfg.train.num_scenes - failures
+
+
+def test_vpg_rule_gives_an_action_that_changed_nothing_no_bootstrap():
+  cfg = toy_run_config(bootstrap_unchanged=False, num_iterations=2)
+  env = ToyWorld()
+  trainer = dqn.make_train(cfg.train, env=env)
+  hp = configs.make_hparams(cfg, env)
+  state = trainer.init(jax.random.PRNGKey(1), hp)
+  for _ in range(3):
+    state, _ = trainer.run_chunk(state, hp)
+  n = int(state.replay.size)
+  stored = jax.device_get(state.replay.storage)
+  # In the toy world an action changes the scene exactly when it earns a reward.
+  expected = (stored.reward[:n] == 1.0) | (stored.reward[:n] == 0.0)
+  assert expected.any() and not expected.all()
+  np.testing.assert_array_equal(stored.done[:n], expected.astype(np.float32))
+
+
 def test_grasping_only_never_pushes(toy):
   cfg = toy_run_config(grasping_only=True, num_iterations=2)
   env = ToyWorld()

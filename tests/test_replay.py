@@ -88,3 +88,19 @@ def test_non_finite_priorities_are_zeroed():
 def test_bad_replay_config_names_the_field(kw, word):
   with pytest.raises(ValueError, match=word):
     replay.ReplayConfig(**kw)
+
+
+def test_left_out_transitions_are_not_written_and_take_no_priority():
+  cfg = replay.ReplayConfig(capacity=4)
+  state = _empty(cfg)
+  batch = _transition(3, 0.0).replace(reward=jnp.array([1.0, 2.0, 3.0]))
+  state, idx = replay.add(state, batch, cfg, keep=jnp.array([True, False, True]))
+  assert int(state.size) == 2 and int(state.position) == 2
+  np.testing.assert_array_equal(np.asarray(idx), [0, 4, 1])  # left out: index = capacity
+  np.testing.assert_array_equal(np.asarray(state.storage.reward), [1.0, 3.0, 0.0, 0.0])
+  state = replay.update_priorities(state, idx, jnp.array([0.5, 9.0, 0.7]))
+  np.testing.assert_allclose(np.asarray(state.priority), [0.5, 0.7, 0.0, 0.0])
+  state, idx = replay.add(state, batch, cfg, keep=jnp.array([False, True, True]))  # wraps
+  np.testing.assert_array_equal(np.asarray(idx), [4, 2, 3])
+  assert int(state.size) == 4 and int(state.position) == 0
+

@@ -4,7 +4,8 @@ Scene: an H x W table with one target block (a 3 x 3 pixel square, red) and up
 to ``num_objects - 1`` grey distractor squares. A grasp whose pixel lies on the
 target succeeds (reward 1, episode done); a grasp on a distractor succeeds with
 reward 0.5 and removes it; a push starting on the target moves it 2 pixels
-along the push direction (reward 0.25). Episodes end after ``max_actions``.
+along the push direction (reward 0.25). Episodes are cut short (truncated)
+after ``max_actions``.
 A random-pixel grasp succeeds on the target ~9 / (H * W) of the time, so a
 learner that reads the target mask beats it by a wide margin.
 
@@ -94,7 +95,7 @@ class ToyWorld:
 
   def _info(self, **kw):
     base = {k: jnp.float32(0.0) for k in ("grasp_success", "target_grasped", "push", "grasp", "scene_changed",
-                                           "push_touched_target", "margin_increased")}
+                                           "push_touched_target", "margin_increased", "truncated")}
     base.update(physics_ok=jnp.bool_(True), num_actions=jnp.int32(0), episode_return=jnp.float32(0.0))
     base.update(kw)
     return base
@@ -129,13 +130,15 @@ class ToyWorld:
               + pushed * reward_weights["push_target"]).astype(jnp.float32)
     num_actions = state.num_actions + 1
     ret = state.episode_return + reward
-    done = target_grasped | (num_actions >= self.cfg.max_actions)
+    truncated = ~target_grasped & (num_actions >= self.cfg.max_actions)  # cut short by the limit, not ended
+    done = target_grasped | truncated
     info = self._info(
         grasp_success=(target_grasped | other_grasped).astype(jnp.float32),
         target_grasped=target_grasped.astype(jnp.float32),
         push=(~is_grasp).astype(jnp.float32), grasp=is_grasp.astype(jnp.float32),
         scene_changed=(pushed | target_grasped | other_grasped).astype(jnp.float32),
-        push_touched_target=pushed.astype(jnp.float32), num_actions=num_actions, episode_return=ret,
+        push_touched_target=pushed.astype(jnp.float32), truncated=truncated.astype(jnp.float32),
+        num_actions=num_actions, episode_return=ret,
         physics_ok=num_actions != reward_weights["physics_fail_at"].astype(jnp.int32),
     )
     return ToyState(centres=centres, active=active, obs=self._render(centres, active), reward=reward, done=done,

@@ -82,9 +82,16 @@ class TrainConfig:
     stop_on_physics_failure: True stops the run at the first physics blow-up
       (``info["physics_ok"]`` false). False keeps training: the world undoes a
       blown-up primitive and ends that episode, the transition gets no weight
-      in the loss, ``physics_failures`` counts them per iteration and the first
-      offending scene is still recorded (``experiments.train`` saves it).
+      in the loss and is not stored in the replay, ``physics_failures`` counts
+      them per iteration and the first offending scene is still recorded
+      (``experiments.train`` saves it).
     grasping_only: never push (the Grasping-only baseline).
+    bootstrap_unchanged: True (default): every target is r + gamma * max Q(s') unless the episode ended there.
+      False is VPG's rule (``get_label_value``): an action that changed nothing and grasped nothing gets r alone,
+      so a push into empty table or a grasp that closes on air is worth its reward and no more, where with the
+      bootstrap it is worth gamma times the value of the scene it left unchanged. Episodes cut short by the
+      world's limits (``max_actions``, ``max_no_change``) are bootstrapped either way: the limit is not part of
+      the state the network sees.
     symmetric_grasp_label: also train grasp rotation k + R/2 (VPG).
     avoid_repeats: the greedy choice skips actions that changed nothing on the scene since they were taken
       (``mjx_grasp.agents.repeats``): the same primitive and rotation within ``repeat_radius`` metres of a tried
@@ -128,6 +135,7 @@ class TrainConfig:
   target_update_period: int = 100
   phases: tuple[tuple[int, int], ...] = ((0, 3), (1250, 7))
   grasping_only: bool = False
+  bootstrap_unchanged: bool = True
   symmetric_grasp_label: bool = True
   avoid_repeats: bool = True
   repeat_radius: float = 0.01
@@ -758,21 +766,34 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
         max_q = jnp.max(tqg.reshape(B, -1), -1)
         if not config.grasping_only:
           max_q = jnp.maximum(max_q, jnp.max(tqp.reshape(B, -1), -1))
-      not_done = 1.0 - done.astype(jnp.float32)
-      y_new = reward + hparams.gamma * not_done * jax.lax.stop_gradient(max_q)
+      # Which targets bootstrap: not where the episode ended (a limit only truncates it), and, under VPG's rule
+      # (bootstrap_unchanged=False), not after an action that changed nothing.
+      truncated = jnp.asarray(info["truncated"]).astype(bool)
+      no_bootstrap = done & ~truncated
+      if not config.bootstrap_unchanged:
+        changed = (jnp.asarray(info["scene_changed"]) > 0) | (jnp.asarray(info["grasp_success"]) > 0)
+        no_bootstrap = no_bootstrap | ~changed
+      # The new transitions' next values come from the acting maps of the next scenes, which for a done scene is
+      # the fresh one: a truncated transition cannot be bootstrapped here, so it learns only when replayed (from its
+      # own stored next heightmaps); its first priority is the surprise against r alone.
+      bootstrap_new = 1.0 - (done | no_bootstrap).astype(jnp.float32)
+      y_new = reward + hparams.gamma * bootstrap_new * jax.lax.stop_gradient(max_q)
 
       colour_tm1, depth_tm1, mask_tm1 = obs_arrays(state.obs)
       colour_t, depth_t, mask_t = obs_arrays(obs_t)
       new = replay_lib.Transition(
           obs_tm1=replay_lib.compress_obs(colour_tm1, depth_tm1, mask_tm1),
           primitive=action.primitive, rotation=action.rotation, row=action.row, col=action.col,
-          reward=reward, done=done.astype(jnp.float32),
+          reward=reward, done=no_bootstrap.astype(jnp.float32),
           obs_t=replay_lib.compress_obs(colour_t, depth_t, mask_t),
       )
-      replay, new_idx = replay_lib.add(rs.replay, new, rcfg)
+      # A blown-up (undone) primitive teaches nothing, nor an action on a scene that was over before it (a fresh
+      # scene whose settling lost the target or blew up): neither is stored nor learnt from.
+      useful = physics_ok & ~state.done.astype(bool)
+      replay, new_idx = replay_lib.add(rs.replay, new, rcfg, keep=useful)
       # Learn on the new transitions in float32 as the agent saw them, plus replayed ones.
       prim, rot, row, col = action.primitive, action.rotation, action.row, action.col
-      y, weight = y_new, physics_ok.astype(jnp.float32)  # a blown-up (undone) primitive teaches nothing
+      y, weight = y_new, (useful & ~truncated).astype(jnp.float32)
       colour_b, depth_b, mask_b = colour_tm1, depth_tm1, mask_tm1
       if M > 0:
         idx_s, sampled, valid = replay_lib.sample(replay, k_sample, M, rcfg)

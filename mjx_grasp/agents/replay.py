@@ -73,7 +73,9 @@ class Transition:
     obs_tm1: heightmaps the action was chosen on.
     primitive, rotation, row, col: the executed action (int32).
     reward: r_t (float32).
-    done: 1.0 if s_t is terminal (no bootstrap), else 0.0 (float32).
+    done: 1.0 where the target gets no bootstrap from s_t (the episode really ended there: not at a time limit,
+      whose s_t is bootstrapped as any other; or, with the trainer's ``bootstrap_unchanged=False``, the action
+      changed nothing), else 0.0 (float32).
     obs_t: heightmaps after the action.
   """
 
@@ -139,22 +141,31 @@ def init(example: Transition, cfg: ReplayConfig) -> ReplayState:
   )
 
 
-def add(state: ReplayState, batch: Transition, cfg: ReplayConfig) -> tuple[ReplayState, jax.Array]:
+def add(state: ReplayState, batch: Transition, cfg: ReplayConfig, keep: jax.Array | None = None
+        ) -> tuple[ReplayState, jax.Array]:
   """Writes a batch of N transitions (leading axis N) into the ring.
 
+  ``keep`` (N,) bool: only these are written, into consecutive slots (None: all). A transition that must teach
+  nothing (a primitive whose physics blew up and was undone) is left out rather than stored with a weight, so it is
+  never replayed either.
+
   Returns:
-    The new state and the (N,) slot indices written (for priority updates).
-    If N > capacity only the last ``capacity`` of them survive.
+    The new state and the (N,) slot indices written (for priority updates); a transition left out gets index
+    ``capacity``, which ``update_priorities`` ignores. If more than ``capacity`` are kept only the last
+    ``capacity`` of them survive.
   """
   n = jax.tree.leaves(batch)[0].shape[0]
-  indices = (state.position + jnp.arange(n, dtype=jnp.int32)) % cfg.capacity
-  storage = jax.tree.map(lambda buf, x: buf.at[indices].set(x.astype(buf.dtype)), state.storage, batch)
+  keep = jnp.ones((n,), bool) if keep is None else jnp.asarray(keep, bool)
+  offsets = jnp.cumsum(keep.astype(jnp.int32)) - 1
+  indices = jnp.where(keep, (state.position + offsets) % cfg.capacity, cfg.capacity).astype(jnp.int32)
+  storage = jax.tree.map(lambda buf, x: buf.at[indices].set(x.astype(buf.dtype), mode="drop"), state.storage, batch)
+  kept = jnp.sum(keep.astype(jnp.int32))
   return (
       ReplayState(
           storage=storage,
           priority=state.priority,
-          position=(state.position + n) % cfg.capacity,
-          size=jnp.minimum(state.size + n, cfg.capacity),
+          position=(state.position + kept) % cfg.capacity,
+          size=jnp.minimum(state.size + kept, cfg.capacity),
       ),
       indices,
   )
@@ -186,9 +197,10 @@ def sample(state: ReplayState, rng: jax.Array, num: int, cfg: ReplayConfig) -> t
 
 
 def update_priorities(state: ReplayState, indices: jax.Array, priorities: jax.Array) -> ReplayState:
-  """Sets the surprise of the given slots (later duplicates win)."""
+  """Sets the surprise of the given slots (later duplicates win; indices >= capacity, `add`'s left-out
+  transitions, are ignored)."""
   priorities = jnp.where(jnp.isfinite(priorities), priorities, 0.0).astype(jnp.float32)
-  return state.replace(priority=state.priority.at[indices].set(priorities))
+  return state.replace(priority=state.priority.at[indices].set(priorities, mode="drop"))
 
 
 def nbytes(state: Any) -> int:

@@ -53,7 +53,7 @@ PALETTE = np.array([
 
 INFO_FLAGS = ("grasp_success", "target_grasped", "push", "grasp",
               "scene_changed", "push_touched_target", "margin_increased",
-              "grasp_on_target", "non_target_grasped", "target_lost")
+              "grasp_on_target", "non_target_grasped", "target_lost", "truncated")
 
 
 @flax.struct.dataclass
@@ -374,9 +374,10 @@ class PushGraspEnv:
     num_actions = state.num_actions + 1
     physics_ok = outcome.physics_ok & _finite(data)
     target_lost = ~active[state.target_slot] & ~target_grasped & physics_ok
-    done = (target_grasped | target_lost | ~jnp.any(active)
-            | (no_change >= cfg.max_no_change)
-            | (num_actions >= cfg.max_actions) | ~physics_ok)
+    ended = target_grasped | target_lost | ~jnp.any(active) | ~physics_ok
+    # Cut short by a limit, not ended: the next state still has a value (a learner bootstraps through it).
+    truncated = ~ended & ((no_change >= cfg.max_no_change) | (num_actions >= cfg.max_actions))
+    done = ended | truncated
     # A primitive whose physics went non-finite is undone: the scene keeps its
     # pre-action state (so no NaN reaches observations, replay or rewards), the
     # reward is 0 and the episode ends, so the agent resets the scene. The
@@ -394,6 +395,7 @@ class PushGraspEnv:
     info.update(
         grasp_success=jnp.asarray(outcome.grasp_success & physics_ok, jnp.float32),
         target_lost=jnp.asarray(target_lost, jnp.float32),
+        truncated=jnp.asarray(truncated, jnp.float32),
         physics_ok=physics_ok, num_actions=num_actions,
         episode_return=episode_return, no_change_count=no_change)
     return EnvState(
