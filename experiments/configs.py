@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import json
 from typing import Any, Callable
 
 from mjx_grasp.agents import dqn
@@ -440,16 +441,37 @@ def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, An
   return out
 
 
+# What the code did before a setting existed, where a named config now sets it otherwise: a stored run that lacks
+# the key was trained this way, not with today's value (an old `vpg_target` had one joint trunk per network).
+BEFORE_ADDED: dict[str, Any] = {"train.network.streams": "joint"}
+
+
+def as_before_added(stored: Any) -> Any:
+  """``stored`` (a `to_dict` tree of a `RunConfig`, as read back) with each `BEFORE_ADDED` setting it lacks set to
+  the value the code had before the setting existed."""
+  if not isinstance(stored, dict):
+    return stored
+  out = json.loads(json.dumps(stored))
+  for key, value in BEFORE_ADDED.items():
+    *parents, last = key.split(".")
+    node = out
+    for name in parents:
+      node = node.get(name) if isinstance(node, dict) else None
+    if isinstance(node, dict) and last not in node:
+      node[last] = value
+  return out
+
+
 def added_since(stored: Any, current: Any) -> list[str]:
   """Dotted keys of ``current`` (a ``to_dict`` tree) that ``stored`` lacks: settings added to the code after the
-  stored run was written."""
-  return [key for key, old, _ in differences(stored, current) if old is MISSING]
+  stored run was written (but for `BEFORE_ADDED`'s, whose old value is known)."""
+  return [key for key, old, _ in differences(as_before_added(stored), current) if old is MISSING]
 
 
 def changed_since(stored: Any, current: Any) -> list[tuple[str, Any, Any]]:
   """`differences` but for settings added to the code since ``stored`` was written (`added_since`): what makes a
-  stored run another config's."""
-  return [d for d in differences(stored, current) if d[1] is not MISSING]
+  stored run another config's. A `BEFORE_ADDED` setting the stored run lacks counts with its old value."""
+  return [d for d in differences(as_before_added(stored), current) if d[1] is not MISSING]
 
 
 def to_dict(cfg: Any) -> Any:

@@ -65,7 +65,7 @@ def load_run_config(run_dir: str, log=print) -> configs_lib.RunConfig:
     data = json.load(f)
   name = data.get("name", "custom")
   template = configs_lib.CONFIGS[name]() if name in configs_lib.CONFIGS else configs_lib.RunConfig()
-  cfg = _from_dict(template, data)
+  cfg = _from_dict(template, configs_lib.as_before_added(data))  # e.g. an old vpg_target: one joint trunk per net
   missing = configs_lib.added_since(data, configs_lib.to_dict(cfg))
   if missing:
     log(f"[evaluate] warning: {path} predates the settings {', '.join(missing)}: they take this code's defaults "

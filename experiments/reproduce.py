@@ -438,8 +438,11 @@ def main(argv: list[str] | None = None) -> int:
                                "config": configs_lib.to_dict(cfg), "same_as": same}
       _link_policies(os.path.join(args.out, "policies"), m, same)
     else:
+      policy_dir = os.path.join(args.out, "policies", m)
+      if os.path.islink(policy_dir):  # left by an earlier same_as run: never train into the other method's folder
+        os.remove(policy_dir)
       results["methods"][m] = run_method(m, cfg, args.seeds, sets, args.trials, args.max_actions,
-                                         args.time_limit_s, policy_dir=os.path.join(args.out, "policies", m))
+                                         args.time_limit_s, policy_dir=policy_dir)
       trained[_config_key(cfg)] = m
     results["wall_s"] = time.time() - t0
     write_json_atomic(os.path.join(args.out, "results.json"), results)  # partial results survive a kill

@@ -159,13 +159,47 @@ def _resolve(directory: str, step: int | None) -> str:
   return path
 
 
-def _saved_fields(checkpointer: Any, state_path: str) -> set[str] | None:
-  """Top-level keys of the saved tree (for a dataclass state: its field names), or None where unreadable."""
+def _saved_tree(checkpointer: Any, state_path: str) -> dict | None:
+  """The saved tree's layout as nested dicts of its keys (for dataclasses: field names), or None where unreadable."""
   try:
-    tree = checkpointer.metadata(state_path).item_metadata.tree
-    return set(tree.keys())
+    return checkpointer.metadata(state_path).item_metadata.tree
   except Exception:  # noqa: BLE001 - an old or odd layout: the plain restore says what is wrong
     return None
+
+
+def _has_path(tree: Any, path: str) -> bool:
+  for key in path.split("."):
+    if not isinstance(tree, dict) or key not in tree:
+      return False
+    tree = tree[key]
+  return True
+
+
+def _part(tree: Any, key: str) -> Any:
+  return tree[key] if isinstance(tree, dict) else getattr(tree, key)
+
+
+def _without(tree: Any, keys: list[str]) -> Any:
+  """``tree`` without the part at ``keys`` (field names / dict keys); the dataclass that held it becomes a dict of
+  its other fields (what orbax restores a saved dataclass into)."""
+  head, *rest = keys
+  if rest:
+    inner = _without(_part(tree, head), rest)
+    return {**tree, head: inner} if isinstance(tree, dict) else tree.replace(**{head: inner})
+  if isinstance(tree, dict):
+    return {k: v for k, v in tree.items() if k != head}
+  return {f.name: getattr(tree, f.name) for f in dataclasses.fields(tree) if f.name != head}
+
+
+def _with_part_of(restored: Any, target: Any, keys: list[str]) -> Any:
+  """Inverse of ``_without``: ``restored`` with ``target``'s part at ``keys`` put back, in ``target``'s types."""
+  head, *rest = keys
+  value = _with_part_of(_part(restored, head), _part(target, head), rest) if rest else _part(target, head)
+  if not isinstance(restored, dict):
+    return restored.replace(**{head: value})
+  if isinstance(target, dict):
+    return {**restored, head: value}
+  return target.replace(**{**restored, head: value})
 
 
 def _restore_into(checkpointer: Any, state_path: str, target: Any) -> Any:
@@ -198,10 +232,11 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
       of the saved state; the result then has the same structure (needed to get
       flax.struct dataclasses back). Without it, nested dicts are returned.
     step: which checkpoint; None means the latest.
-    added_fields: fields of ``target`` (a flax.struct dataclass) added to the
-      state since older checkpoints were written. A checkpoint without some of
-      them is restored into the others and keeps ``target``'s values for those;
-      the metadata then lists them under ``"fields_not_in_checkpoint"``.
+    added_fields: parts of ``target`` added to the state since older
+      checkpoints were written, as dotted paths of field names and dict keys
+      (``"recent"``, ``"env_state.info.truncated"``). A checkpoint without some
+      of them is restored into the rest and keeps ``target``'s values for
+      those; the metadata then lists them under ``"fields_not_in_checkpoint"``.
 
   Returns:
     (state, metadata).
@@ -221,11 +256,16 @@ def restore_checkpoint(directory: str, target: Any = None, step: int | None = No
     if target is None:
       state = checkpointer.restore(state_path)
     else:
-      saved = _saved_fields(checkpointer, state_path) if added_fields else None
-      missing = [name for name in added_fields if saved is not None and name not in saved]
+      saved = _saved_tree(checkpointer, state_path) if added_fields else None
+      missing = [part for part in added_fields if saved is not None and not _has_path(saved, part)]
       if missing:
-        older = {f.name: getattr(target, f.name) for f in dataclasses.fields(target) if f.name not in missing}
-        state = target.replace(**_restore_into(checkpointer, state_path, older))
+        # Restore everything the checkpoint has, then give back the target's values for the parts it lacks.
+        older = target
+        for part in missing:
+          older = _without(older, part.split("."))
+        state = _restore_into(checkpointer, state_path, older)
+        for part in reversed(missing):
+          state = _with_part_of(state, target, part.split("."))
         metadata = {**metadata, "fields_not_in_checkpoint": missing}
       else:
         state = _restore_into(checkpointer, state_path, target)

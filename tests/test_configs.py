@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 
@@ -40,6 +41,7 @@ def test_dotted_keys_and_aliases_apply():
     ("train.iterations_per_chunk=3", "iterations_per_chunk"),
     ("checkpoint_every=3", "checkpoint_every"),
     ("train.network=3", "train.network"),
+    ("train.replay.capacity=1", "replay.capacity=1 is smaller than num_scenes=2"),
 ])
 def test_bad_overrides_name_the_key(item, key):
   with pytest.raises(ValueError, match=key.replace(".", r"\.")):
@@ -98,6 +100,25 @@ def test_differences_name_each_changed_added_and_removed_key():
       ("b.c", 2, 3), ("b.gone", 0, configs.MISSING), ("b.new", configs.MISSING, None)]
   assert configs.differences(stored, stored) == []
   assert configs.added_since(stored, current) == ["b.new"]
+
+
+def test_a_setting_added_since_counts_with_the_value_the_code_had_before_it(tmp_path):
+  """A run written before ``train.network.streams`` existed had one joint trunk per network: an old VPG-Target is
+  another config than today's two-stream one (refused, and evaluated as it was trained), while an old run of
+  any config that still uses one trunk is the same config and is not told about the setting."""
+  from experiments import evaluate
+
+  def old(name):
+    stored = json.loads(json.dumps(configs.to_dict(configs.get_config(name))))
+    del stored["train"]["network"]["streams"]
+    return stored
+
+  vpg = json.loads(json.dumps(configs.to_dict(configs.get_config("vpg_target"))))
+  assert configs.changed_since(old("vpg_target"), vpg) == [("train.network.streams", "joint", "colour_depth")]
+  ours = json.loads(json.dumps(configs.to_dict(configs.get_config("ours"))))
+  assert configs.changed_since(old("ours"), ours) == [] and configs.added_since(old("ours"), ours) == []
+  (tmp_path / "config.json").write_text(json.dumps(old("vpg_target")))
+  assert evaluate.load_run_config(str(tmp_path), log=lambda s: None).train.network.streams == "joint"
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")

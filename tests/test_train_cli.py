@@ -143,15 +143,19 @@ def test_time_limit_stops_checkpointed_and_the_same_command_finishes(tmp_path):
     train.run(cfg, out, env=ToyWorld(), log=lambda s: None)
   with open(path, "w") as f:
     json.dump({k: v for k, v in stored.items() if k != "keep_checkpoints"}, f)
-  # ... and a checkpoint written before the runner state had ``recent`` (the no-repeat memory) resumes too.
+  # ... and a checkpoint written before the runner state had ``recent`` (the no-repeat memory) and the world's
+  # ``truncated`` flag (a key inside the scenes' info dicts) resumes too.
   ckpt_dir = os.path.join(out, "checkpoints")
   old_state, meta = ckpt.restore_checkpoint(ckpt_dir, step=2)
   assert "recent" in old_state
+  for part in (old_state["env_state"], old_state["failure"]["env_state"]):
+    del part["info"]["truncated"]
   shutil.rmtree(os.path.join(ckpt_dir, "step_00000002"))
   ckpt.save_checkpoint(ckpt_dir, 2, {k: v for k, v in old_state.items() if k != "recent"}, meta)
   logs = []
   summary = train.run(cfg, out, env=ToyWorld(), log=logs.append)
   assert any("before the settings keep_checkpoints existed" in line for line in logs), logs
-  assert any("before the runner state had recent" in line for line in logs), logs
+  assert any("before the runner state had recent, env_state.info.truncated, failure.env_state.info.truncated"
+             in line for line in logs), logs
   assert not summary["stopped_early"] and summary["iterations"] == 8
   assert [json.loads(x)["iteration"] for x in open(os.path.join(out, "metrics.jsonl"))] == list(range(8))

@@ -30,7 +30,8 @@ _HOPPER = ("H100", "H200", "GH200")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--batch", type=int, default=2, help="scenes per inference call / per SGD step")
   parser.add_argument("--resolution", type=int, default=224, help="heightmap side (pixels)")
-  parser.add_argument("--arch", default="resnet50", help="trunk arch (resnet50 = paper; tiny for a CPU check)")
+  parser.add_argument("--arch", default="resnet50",
+                      help="trunk arch (resnet50 = paper; densenet121 = the VPG / GIT baselines; tiny for a CPU check)")
   parser.add_argument("--dtype", choices=("float32", "bfloat16", "both"), default="both")
   parser.add_argument("--iters", type=int, default=10, help="timed calls per measurement")
   parser.add_argument("--warmup", type=int, default=2, help="untimed calls after compiling")
@@ -38,7 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--norm", choices=("group", "batch"), default="group")
   parser.add_argument("--head", choices=("vpg", "git"), default="vpg")
   parser.add_argument("--shared-trunk", action="store_true", help="one trunk, two heads (GIT) instead of two nets")
-  parser.add_argument("--no-cam", action="store_true", help="ablation: no channel attention")
+  parser.add_argument("--no-cam", action="store_true", help="ablation: no channel attention (needed by densenet121)")
+  parser.add_argument("--streams", choices=("joint", "colour_depth"), default="joint",
+                      help="colour_depth: VPG's colour + mask and depth trunks (the vpg_target network with "
+                           "--arch densenet121 --no-cam)")
   parser.add_argument("--skip-train", action="store_true", help="only measure inference")
   parser.add_argument("--fp32-precision", choices=("default", "highest"), default="default",
                       help="matmul/conv precision of float32 runs (default allows TF32 on GPUs)")
@@ -98,7 +102,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   from networks.resnet import count_params
 
   cfg = QNetConfig(arch=args.arch, compute_dtype=dtype, output_stride=args.output_stride, norm=args.norm,
-                   head=args.head, shared_trunk=args.shared_trunk, cam=not args.no_cam)
+                   head=args.head, shared_trunk=args.shared_trunk, cam=not args.no_cam, streams=args.streams)
   net = make_q_network(cfg, args.resolution)
   n, b, r = args.resolution, args.batch, cfg.num_rotations
   variables = jax.jit(net.init)(jax.random.PRNGKey(1234))
@@ -219,7 +223,8 @@ def run(args: argparse.Namespace) -> dict:
   return {
       "config": {"arch": args.arch, "resolution": args.resolution, "batch": args.batch, "iters": args.iters,
                  "output_stride": args.output_stride, "norm": args.norm, "head": args.head,
-                 "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "fp32_precision": args.fp32_precision},
+                 "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "streams": args.streams,
+                 "fp32_precision": args.fp32_precision},
       "peaks_note": "bf16 800 TFLOP/s (measured H100 matmul), fp32 67 TFLOP/s (H100 non-tensor); TF32 495",
       "results": results,
       "device_name": device["name"],

@@ -237,6 +237,10 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
     value = getattr(config, name)
     if not isinstance(value, (int, np.integer)) or value < 1:
       raise ValueError(f"{name} must be a positive int, got {value!r}")
+  if config.replay.capacity < config.num_scenes:
+    raise ValueError(f"replay.capacity={config.replay.capacity} is smaller than num_scenes={config.num_scenes}: "
+                     "each iteration stores up to one transition per scene; give the replay at least num_scenes "
+                     "slots")
   if not config.repeat_radius >= 0:
     raise ValueError(f"repeat_radius must be >= 0 metres, got {config.repeat_radius!r}")
   if not config.explore_radius >= 0:
@@ -380,9 +384,11 @@ class RunnerState:
   failure: Failure
 
 
-# RunnerState fields newer than some checkpoints users may hold; a resumed older run starts them from ``init``'s
-# values (for ``recent``: nothing tried yet, exactly what a fresh episode has).
-ADDED_FIELDS = ("recent",)
+# Parts of RunnerState newer than some checkpoints users may hold (``checkpoint.restore_checkpoint``'s dotted
+# paths); a resumed older run starts them from ``init``'s values (for ``recent``: nothing tried yet, exactly what a
+# fresh episode has; for the world's ``truncated`` flag: 0, as after a reset). Transitions such a run stored keep
+# the old meaning of ``done`` (1 at a limit too) until the replay has turned over.
+ADDED_FIELDS = ("recent", "env_state.info.truncated", "failure.env_state.info.truncated")
 
 
 def make_optimizer(hparams: HParams) -> optax.GradientTransformation:

@@ -151,8 +151,8 @@ def add(state: ReplayState, batch: Transition, cfg: ReplayConfig, keep: jax.Arra
 
   Returns:
     The new state and the (N,) slot indices written (for priority updates); a transition left out gets index
-    ``capacity``, which ``update_priorities`` ignores. If more than ``capacity`` are kept only the last
-    ``capacity`` of them survive.
+    ``capacity``, which ``update_priorities`` ignores. Keep at most ``capacity`` per call (the trainer checks
+    ``num_scenes <= capacity``): more would write one slot twice, and which write wins is not defined.
   """
   n = jax.tree.leaves(batch)[0].shape[0]
   keep = jnp.ones((n,), bool) if keep is None else jnp.asarray(keep, bool)
@@ -197,8 +197,8 @@ def sample(state: ReplayState, rng: jax.Array, num: int, cfg: ReplayConfig) -> t
 
 
 def update_priorities(state: ReplayState, indices: jax.Array, priorities: jax.Array) -> ReplayState:
-  """Sets the surprise of the given slots (later duplicates win; indices >= capacity, `add`'s left-out
-  transitions, are ignored)."""
+  """Sets the surprise of the given slots (indices >= capacity, `add`'s left-out transitions, are ignored; a slot
+  given twice gets one of its values, which one is not defined)."""
   priorities = jnp.where(jnp.isfinite(priorities), priorities, 0.0).astype(jnp.float32)
   return state.replace(priority=state.priority.at[indices].set(priorities, mode="drop"))
 

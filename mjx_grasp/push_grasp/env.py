@@ -250,7 +250,8 @@ class PushGraspEnv:
 
     ``position_jitter`` (m) and ``yaw_jitter`` (rad), the stds of a random shift and turn of every object drawn
     from ``rng`` (`scene.jitter_object_poses`), make one scene many trials; with both 0 (default) ``rng`` is
-    unused, the physics being deterministic.
+    unused, the physics being deterministic. They are static floats (not traced): they decide whether the
+    jitter is part of the program.
     """
     slot_pos, slot_quat = jnp.asarray(slot_pos), jnp.asarray(slot_quat)
     if position_jitter or yaw_jitter:

@@ -18,6 +18,7 @@ import numpy as np
 
 from experiments import evaluate as ev
 from mjx_grasp.agents import evaluate as eval_lib
+from mjx_grasp.push_grasp.scene import jitter_object_poses  # was evaluate.jitter_poses
 from mjx_grasp.push_grasp import env as env_lib
 from mjx_grasp.push_grasp import scenarios as scen_lib
 from networks.q_maps import make_q_network
@@ -45,7 +46,7 @@ def start(rng, pos, quat, rgb, act, tgt):
   rep = lambda x: jnp.repeat(jnp.asarray(x), trials, axis=0)
   pos, quat, rgb, act, tgt = map(rep, (pos, quat, rgb, act, tgt))
   keys = jax.random.split(rng, pos.shape[0])
-  pos, quat = jax.vmap(lambda k, p, q, a: eval_lib.jitter_poses(k, p, q, a, eval_lib.EvalConfig()))(keys, pos, quat, act)
+  pos, quat = jax.vmap(lambda k, p, q, a: jitter_object_poses(k, p, q, a, eval_lib.EvalConfig().position_jitter, eval_lib.EvalConfig().yaw_jitter))(keys, pos, quat, act)
   return jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
 
 

@@ -6,6 +6,7 @@ import os, sys
 import jax, jax.numpy as jnp, numpy as np
 from experiments import evaluate as ev
 from mjx_grasp.agents import evaluate as eval_lib
+from mjx_grasp.push_grasp.scene import jitter_object_poses  # was evaluate.jitter_poses
 from mjx_grasp.push_grasp import env as env_lib, scenarios as scen_lib
 from networks.q_maps import make_q_network
 import dataclasses
@@ -29,7 +30,7 @@ def first_q(variables, rng, pos, quat, rgb, act, tgt):
   rep = lambda x: jnp.repeat(jnp.asarray(x), trials, axis=0)
   pos, quat, rgb, act, tgt = map(rep, (pos, quat, rgb, act, tgt))
   keys = jax.random.split(rng, pos.shape[0])
-  pos, quat = jax.vmap(lambda k, p, q, a: eval_lib.jitter_poses(k, p, q, a, ecfg))(keys, pos, quat, act)
+  pos, quat = jax.vmap(lambda k, p, q, a: jitter_object_poses(k, p, q, a, ecfg.position_jitter, ecfg.yaw_jitter))(keys, pos, quat, act)
   state = jax.vmap(env.reset_to)(keys, pos, quat, rgb, act, tgt)
   o = state.obs
   qp, qg = net.apply(variables, o.colour, o.depth, o.target_mask)

@@ -9,6 +9,7 @@ import numpy as np, jax, jax.numpy as jnp
 from mujoco import mjx
 from experiments import evaluate as ev
 from mjx_grasp.agents import evaluate as eval_lib
+from mjx_grasp.push_grasp.scene import jitter_object_poses  # was evaluate.jitter_poses
 from mjx_grasp.push_grasp import env as env_lib, scenarios as scen_lib, scene as scene_lib, ik
 from mjx_grasp.push_grasp import primitives as P
 from networks.q_maps import make_q_network
@@ -30,7 +31,7 @@ slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(sc, pool)])
 pos, quat, rgb, act, tgt = [jnp.repeat(jnp.asarray(x), trials, axis=0) for x in slots]
 keys = jax.random.split(jax.random.PRNGKey(seed), trials)
 ecfg = eval_lib.EvalConfig()
-pos, quat = jax.vmap(lambda k, p, q, a: eval_lib.jitter_poses(k, p, q, a, ecfg))(keys, pos, quat, act)
+pos, quat = jax.vmap(lambda k, p, q, a: jitter_object_poses(k, p, q, a, ecfg.position_jitter, ecfg.yaw_jitter))(keys, pos, quat, act)
 state = jax.jit(jax.vmap(env.reset_to))(keys, pos, quat, rgb, act, tgt)
 print("caps", lay.max_object_speed, lay.max_object_angular_speed, lay.max_finger_speed, "timestep", m.opt.timestep, flush=True)
 
