@@ -24,7 +24,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from networks.resnet import conv, norm_layer
+from networks.resnet import conv, norm_layer, stem
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,9 +103,7 @@ class DenseNetTrunk(nn.Module):
     kw = dict(dtype=self.dtype, param_dtype=self.param_dtype)
     nkw = dict(groups=self.norm_groups, momentum=self.bn_momentum, **kw)
     x = x.astype(self.dtype)
-    x = conv(self.base_width, 7, 2, name="stem_conv", **kw)(x)
-    x = nn.relu(norm_layer(self.norm, train, name="stem_norm", **nkw)(x))
-    x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
+    x = stem(x, self.base_width, self.norm, train, **nkw)
     for i, n_layers in enumerate(spec.block_sizes):
       for j in range(n_layers):
         x = _DenseLayer(spec.growth_rate, spec.bn_size, self.norm, self.norm_groups, self.bn_momentum,

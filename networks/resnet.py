@@ -171,6 +171,17 @@ def stage_plan(spec: ArchSpec, output_stride: int) -> list[tuple[int, int, int]]
   return plan
 
 
+def stem(x: jax.Array, width: int, norm: str, train: bool, *, groups: int, momentum: float, dtype: Any,
+         param_dtype: Any) -> jax.Array:
+  """torchvision's ResNet and DenseNet stem, stride 4: 7x7/2 conv, norm, ReLU, 3x3/2 max-pool (call it inside a
+  compact module: its layers are that module's ``stem_conv`` and ``stem_norm``)."""
+  kw = dict(dtype=dtype, param_dtype=param_dtype)
+  x = conv(width, 7, 2, name="stem_conv", **kw)(x)
+  x = nn.relu(norm_layer(norm, train, groups=groups, momentum=momentum, name="stem_norm", **kw)(x))
+  # Symmetric -inf padding for the pool too, so the feature grid stays centred (see the module docstring).
+  return nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
+
+
 class ResNetTrunk(nn.Module):
   """Stem (7x7/2 conv, norm, ReLU, 3x3/2 max-pool) and the residual stages; no pooling, no classifier.
 
@@ -193,11 +204,7 @@ class ResNetTrunk(nn.Module):
     spec = ARCHS[self.arch]
     kw = dict(dtype=self.dtype, param_dtype=self.param_dtype)
     x = x.astype(self.dtype)
-    x = conv(self.base_width, 7, 2, name="stem_conv", **kw)(x)
-    x = nn.relu(norm_layer(self.norm, train, groups=self.norm_groups, momentum=self.bn_momentum, name="stem_norm",
-                           **kw)(x))
-    # Symmetric -inf padding for the pool too, so the feature grid stays centred (see the module docstring).
-    x = nn.max_pool(x, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))
+    x = stem(x, self.base_width, self.norm, train, groups=self.norm_groups, momentum=self.bn_momentum, **kw)
     block_cls = BottleneckBlock if spec.block == "bottleneck" else BasicBlock
     for i, (n_blocks, (stride, first_dilation, dilation)) in enumerate(
         zip(spec.stage_sizes, stage_plan(spec, self.output_stride))):
