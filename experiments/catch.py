@@ -127,9 +127,9 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "rnn_random_force": {"force_mode": "random"},
     "ff_random_force": {"network": "ff", "force_mode": "random"},
     "ff_const_force": {"network": "ff", "force_mode": "constant"},
-    # The paper's learning rule and schedule exactly (one-step TD credit, one shared hidden layer, noise 2 -> 0.01
-    # over 1e6 steps = 1,640 trials), with the choices it leaves open (Adam lr 3e-3 annealed, alpha 10) as tuned
-    # for it.
+    # The paper's learning rule and schedule (one-step TD credit, one shared hidden layer, noise 2 -> 0.01 over 1e6
+    # steps = 1,640 trials). Not the paper's: the choices it leaves open, as tuned for it (Adam, lr 3e-3 annealed
+    # linearly to 0, alpha 10), the library's 64 trials averaged per update, and the 0.2 s control period.
     "paper": PAPER_RULE,
     "ff_paper": {**PAPER_RULE, "network": "ff"},
     # Tiny and quick, for tests: a few updates of a few trials.
