@@ -5,6 +5,8 @@
 #
 # Stages (each under its own time limit, so one that runs out of time still leaves the others' results):
 #   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16)
+#   bench-net-vpg      the same for the vpg_target baseline's network: per primitive a DenseNet-121 on colour + mask
+#                      and one on depth (bf16 unless NET_DTYPE)
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update (more benchmark arguments in CATCH_BENCH_ARGS,
 #                      e.g. "--set physics_unroll=20")
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
@@ -132,6 +134,10 @@ for s in "$@"; do
     bench-net)
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
         --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$WORK/bench_networks.json" ;;
+    bench-net-vpg)
+      stage bench-net-vpg ${NET_S:-200} $PY -m experiments.bench --suite networks --arch densenet121 --no-cam \
+        --streams colour_depth --resolution 224 --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-bfloat16} \
+        --json "$WORK/bench_networks_vpg.json" ;;
     bench-catch)
       bench_catch bench-catch ${CATCH_ENVS:-4096} ${CATCH_BENCH_ARGS:-} ;;
     bench-catch-latency)
