@@ -23,8 +23,8 @@ a GPU batch of scenes), and the baselines/ablations of the evaluation:
 from __future__ import annotations
 
 import ast
+import copy
 import dataclasses
-import json
 from typing import Any, Callable
 
 from mjx_grasp.agents import dqn
@@ -451,7 +451,7 @@ def as_before_added(stored: Any) -> Any:
   the value the code had before the setting existed."""
   if not isinstance(stored, dict):
     return stored
-  out = json.loads(json.dumps(stored))
+  out = copy.deepcopy(stored)
   for key, value in BEFORE_ADDED.items():
     *parents, last = key.split(".")
     node = out

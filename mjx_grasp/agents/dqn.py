@@ -777,8 +777,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       truncated = jnp.asarray(info["truncated"]).astype(bool)
       no_bootstrap = done & ~truncated
       if not config.bootstrap_unchanged:
-        changed = (jnp.asarray(info["scene_changed"]) > 0) | (jnp.asarray(info["grasp_success"]) > 0)
-        no_bootstrap = no_bootstrap | ~changed
+        no_bootstrap = no_bootstrap | ~repeats.scene_changed(info)
       # The new transitions' next values come from the acting maps of the next scenes, which for a done scene is
       # the fresh one: a truncated transition cannot be bootstrapped here, so it learns only when replayed (from its
       # own stored next heightmaps); its first priority is the surprise against r alone.

@@ -56,17 +56,21 @@ def init(batch: int, memory: int = MEMORY) -> RecentActions:
   return RecentActions(primitive=none, rotation=none, row=none, col=none, unchanged=jnp.zeros((batch,), jnp.int32))
 
 
+def scene_changed(info: dict) -> jax.Array:
+  """(B,) bool: the step changed the scene, by the world's ``info``: ``scene_changed`` or a successful grasp (which
+  changes the scene even where the heightmaps barely show it)."""
+  return (jnp.asarray(info["scene_changed"]) > 0.5) | (jnp.asarray(info["grasp_success"]) > 0.5)
+
+
 def remember(recent: RecentActions, action: Any, info: dict, episode_done: jax.Array) -> RecentActions:
   """Records a batch of executed actions (fields primitive, rotation, row, col, each (B,)) as the newest.
 
-  ``info`` is the world's step info (``scene_changed``, ``grasp_success``: a successful grasp changes the scene
-  even where the heightmaps barely show it); ``episode_done`` (B,) marks scenes whose next state is a fresh
-  episode, on which nothing has been tried."""
+  ``info`` is the world's step info (`scene_changed`); ``episode_done`` (B,) marks scenes whose next state is a
+  fresh episode, on which nothing has been tried."""
   def push(history, value):
     return jnp.concatenate([jnp.asarray(value, jnp.int32)[:, None], history[:, :-1]], axis=1)
 
-  fresh = ((jnp.asarray(info["scene_changed"]) > 0.5) | (jnp.asarray(info["grasp_success"]) > 0.5)
-           | jnp.asarray(episode_done).astype(bool))
+  fresh = scene_changed(info) | jnp.asarray(episode_done).astype(bool)
   unchanged = jnp.where(fresh, 0, jnp.minimum(recent.unchanged + 1, recent.primitive.shape[1]))
   return RecentActions(primitive=push(recent.primitive, action.primitive),
                        rotation=push(recent.rotation, action.rotation),

@@ -292,13 +292,14 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
         if lift[j] <= lift[i]:
           continue
         allowed = penetration_depth(objs[i], objs[j]) + CARRY_TOLERANCE
-        below = _raised(objs[j], lift[j])
-        if penetration_depth(_raised(objs[i], lift[i]), below) <= allowed:
+        below = _world_parts(_raised(objs[j], lift[j]))  # once, not once per bisection step
+        depth_at = lambda dz: _parts_depth(_world_parts(_raised(objs[i], dz)), below)  # noqa: E731
+        if depth_at(lift[i]) <= allowed:
           continue
         low, high = lift[i], lift[j]
         for _ in range(12):  # 10 mm / 2^12: a few micrometres
           mid = 0.5 * (low + high)
-          if penetration_depth(_raised(objs[i], mid), below) <= allowed:
+          if depth_at(mid) <= allowed:
             high = mid
           else:
             low = mid
