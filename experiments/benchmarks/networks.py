@@ -83,6 +83,12 @@ def _time(fn, args, iters: int, warmup: int) -> float:
   return (time.perf_counter() - start) / iters
 
 
+def _say(dtype: str, message: str) -> None:
+  """A progress line as each part finishes: a run cut off by its time limit (a device call) still shows where the
+  time went."""
+  print(f"[bench networks {dtype}] {message}", flush=True)
+
+
 def _peak(dtype: str, device: dict, override: float | None) -> float | None:
   if override is not None:
     return override
@@ -105,7 +111,10 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
                    head=args.head, shared_trunk=args.shared_trunk, cam=not args.no_cam, streams=args.streams)
   net = make_q_network(cfg, args.resolution)
   n, b, r = args.resolution, args.batch, cfg.num_rotations
-  variables = jax.jit(net.init)(jax.random.PRNGKey(1234))
+  _say(dtype, f"{args.arch} ({args.streams}) at {n} x {n}, {b} scene(s) x {r} rotations: initialising ...")
+  t0 = time.perf_counter()
+  variables = jax.block_until_ready(jax.jit(net.init)(jax.random.PRNGKey(1234)))
+  init_s = time.perf_counter() - t0
   rng = np.random.default_rng(0)
   colour = jnp.asarray(rng.uniform(0, 1, (b, n, n, 3)), jnp.float32)
   depth = jnp.asarray(rng.uniform(0, 0.1, (b, n, n)), jnp.float32)
@@ -118,7 +127,9 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
       "q_cells_per_rotation": f"{net.feature_size}x{net.feature_size}",
       "stride": cfg.stride,
       "params": count_params(variables["params"]),
+      "init_s": round(init_s, 2),
   }
+  _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params); compiling inference ...")
   peak = _peak(dtype, device, args.peak_tflops)
 
   # Inference: all R rotations of B scenes through the trunk as one batch of B * R canvases.
@@ -130,6 +141,8 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   flops, result["flops_source"] = _flops(infer_lowered, infer)
   result["infer_ms_per_call"] = round(sec * 1e3, 3)
   result["inferences_per_s"] = round(b / sec, 2)
+  _say(dtype, f"inference compiled in {result['infer_compile_s']:.1f} s: {sec * 1e3:.2f} ms per call, "
+              f"{b / sec:,.1f} inferences/s")
   if flops is not None:
     result["gflops_per_inference"] = round(flops / b / 1e9, 3)
     achieved = flops / sec / 1e12
@@ -183,6 +196,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     step_lowered = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state)
     step = step_lowered.compile()
     result["train_compile_s"] = round(time.perf_counter() - t0, 2)
+    _say(dtype, f"SGD step compiled in {result['train_compile_s']:.1f} s; timing ...")
     for _ in range(args.warmup):
       state = step(*state)[:3]
     jax.block_until_ready(state)
@@ -195,6 +209,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     result["sgd_ms_per_step"] = round(sec * 1e3, 3)
     result["sgd_batch_scenes"] = b
     result["sgd_final_loss"] = float(loss)
+    _say(dtype, f"{sec * 1e3:.2f} ms per SGD step of {b} scene(s)")
     flops, result["sgd_flops_source"] = _flops(step_lowered, step)
     if flops is not None:
       result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
