@@ -135,7 +135,7 @@ for s in "$@"; do
       stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
         --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$WORK/bench_networks.json" ;;
     bench-net-vpg)
-      stage bench-net-vpg ${NET_S:-200} $PY -m experiments.bench --suite networks --arch densenet121 --no-cam \
+      stage bench-net-vpg ${NET_S:-300} $PY -m experiments.bench --suite networks --arch densenet121 --no-cam \
         --streams colour_depth --resolution 224 --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-bfloat16} \
         --json "$WORK/bench_networks_vpg.json" ;;
     bench-catch)

@@ -12,6 +12,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from networks.initializers import VarianceScaling
+
 
 class ChannelAttention(nn.Module):
   """CAM over NHWC features.
@@ -32,8 +34,9 @@ class ChannelAttention(nn.Module):
     channels = features.shape[-1]
     hidden = max(channels // self.reduction, 1)
     # One MLP, two inputs: declare the layers once and call them twice (shared weights, as the paper writes).
-    fc1 = nn.Dense(hidden, dtype=self.dtype, param_dtype=self.param_dtype, name="fc1")
-    fc2 = nn.Dense(channels, dtype=self.dtype, param_dtype=self.param_dtype, name="fc2")
+    lecun = VarianceScaling(1.0, "fan_in", "truncated_normal")  # flax's Dense default, drawn in the flat draw
+    fc1 = nn.Dense(hidden, dtype=self.dtype, param_dtype=self.param_dtype, kernel_init=lecun, name="fc1")
+    fc2 = nn.Dense(channels, dtype=self.dtype, param_dtype=self.param_dtype, kernel_init=lecun, name="fc2")
 
     def mlp(v: jax.Array) -> jax.Array:
       return fc2(nn.relu(fc1(v)))

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 
 from networks import chunks, densenet, resnet, rotation
 from networks.densenet import DenseNetTrunk
+from networks.initializers import VarianceScaling, init_with_one_draw
 from networks.resnet import ResNetTrunk, conv, norm_layer
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -181,7 +182,7 @@ class QHead(nn.Module):
     # gamma = 0.5 keeps true Q values in [0, 2]; starting near 0 saves the DQN hundreds of updates.
     pad = (kernel - 1) // 2
     q = nn.Conv(1, (kernel, kernel), padding=((pad, pad), (pad, pad)), use_bias=True, dtype=jnp.float32,
-                param_dtype=jnp.float32, kernel_init=nn.initializers.variance_scaling(1e-3, "fan_in", "normal"),
+                param_dtype=jnp.float32, kernel_init=VarianceScaling(1e-3, "fan_in", "normal"),
                 name="conv1")(x.astype(jnp.float32))
     return q[..., 0]
 
@@ -256,9 +257,10 @@ class QNetwork:
     # The parameters are drawn with XLA's RandomBitGenerator ("rbg"), seeded from `rng`. With the default threefry,
     # each of the paper net's 458 tensors gets its own unrolled hash in the compiled program: on the 2-core CPU the
     # init compiled in 45-47 s against 22-26 s with rbg (a compile-time cost on every new run, where the GPU has shown
-    # the paper-size trainer's init compiling for over 5 minutes). Same `rng`, same parameters on one machine.
+    # the paper-size trainer's init compiling for over 5 minutes). And all of them come from one flat draw sliced
+    # into the tensors (`init_with_one_draw`), not one draw per tensor. Same `rng`, same parameters on one machine.
     init_key = jax.random.wrap_key_data(jax.random.bits(rng, (4,), jnp.uint32), impl="rbg")
-    variables = self.model.init(init_key, dummy, False)
+    variables = init_with_one_draw(self.model.init, init_key, dummy, False)
     return dict(variables)
 
   def _check_obs(self, colour: jax.Array, depth: jax.Array, target_mask: jax.Array) -> None:

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from networks.attention import ChannelAttention
+from networks.initializers import VarianceScaling
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +62,8 @@ ARCHS: dict[str, ArchSpec] = {
     "tiny": ArchSpec("basic", (1, 1), default_base_width=8),
 }
 
-# He-normal over fan-out, torchvision's ResNet conv init.
-_conv_init = nn.initializers.variance_scaling(2.0, "fan_out", "normal")
+# He-normal over fan-out, torchvision's ResNet conv init (drawn in one flat draw under `init_with_one_draw`).
+_conv_init = VarianceScaling(2.0, "fan_out", "normal")
 
 
 def conv(features: int, kernel: int, stride: int = 1, dilation: int = 1, *, dtype: Any, param_dtype: Any,

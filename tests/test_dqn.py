@@ -115,13 +115,15 @@ def test_vpg_rule_gives_an_action_that_changed_nothing_no_bootstrap():
   trainer = dqn.make_train(cfg.train, env=env)
   hp = configs.make_hparams(cfg, env)
   state = trainer.init(jax.random.PRNGKey(1), hp)
-  for _ in range(3):
+  for _ in range(12):  # until the buffer holds both kinds (how soon depends on the policy, so on the init)
     state, _ = trainer.run_chunk(state, hp)
-  n = int(state.replay.size)
-  stored = jax.device_get(state.replay.storage)
-  # In the toy world an action changes the scene exactly when it earns a reward.
-  expected = (stored.reward[:n] == 1.0) | (stored.reward[:n] == 0.0)
-  assert expected.any() and not expected.all()
+    n = int(state.replay.size)
+    stored = jax.device_get(state.replay.storage)
+    # In the toy world an action changes the scene exactly when it earns a reward; a target grasp ends the episode.
+    expected = (stored.reward[:n] == 1.0) | (stored.reward[:n] == 0.0)
+    if expected.any() and not expected.all():
+      break
+  assert expected.any() and not expected.all(), "no changed-but-not-done transition in 12 chunks"
   np.testing.assert_array_equal(stored.done[:n], expected.astype(np.float32))
 
 
