@@ -121,8 +121,8 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
       limit from after init.)
 
   Seeds: the vmapped programs are other programs than the unvmapped ones, and seed s of a grid is not bit for bit
-  the run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s (on the toy world of
-  tests/test_dqn.py the initial parameters agree exactly and a grasp outcome differs by the second iteration);
+  the run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s: the parameter init's rbg draw
+  gives other numbers under vmap, so the runs start from other parameters drawn from the same distributions;
   each is deterministic.
 
   Returns:

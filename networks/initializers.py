@@ -9,9 +9,9 @@ parameter init (458 tensors) was half of the trainer init's 96 s compile.
 `VarianceScaling` is a flax initializer (``init(key, shape, dtype)``), the same distribution as
 ``flax.linen.initializers.variance_scaling`` for the "normal" and "truncated_normal" distributions. Called plainly it
 draws from its key, as flax's. Under `init_with_one_draw` it takes its standard samples from a vector drawn once for
-the whole network instead, in the order flax calls the initializers (module call order, deterministic). Parameters
-made by other initializers (constants such as GroupNorm's scale and bias, or another library's random ones) come out
-exactly as they would without it.
+the whole network instead (one flat draw per distribution), in the order flax calls the initializers (module call
+order, deterministic). Parameters made by other initializers (constants such as GroupNorm's scale and bias, or
+another library's random ones) come out exactly as they would without it.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import threading
 from typing import Any, Callable, Iterator
 
 import jax
@@ -55,19 +56,29 @@ class _FlatDraws:
     self.used[distribution] = start + size
     if self.vectors is None:
       return None
+    if start + size > self.vectors[distribution].shape[0]:
+      raise RuntimeError(_ORDER_MESSAGE)
     return self.vectors[distribution][start:start + size].reshape(shape)
 
 
-_ACTIVE: list[_FlatDraws] = []  # the innermost `init_with_one_draw` being traced
+_ORDER_MESSAGE = ("the init asked for other samples than when counted: its initializers must be called with the "
+                  "same shapes in the same order on every trace (pass the plain Module.init, not a jitted one)")
+_STACK = threading.local()  # per thread, the `init_with_one_draw` calls being traced (innermost last)
+
+
+def _active() -> list[_FlatDraws]:
+  if not hasattr(_STACK, "draws"):
+    _STACK.draws = []
+  return _STACK.draws
 
 
 @contextlib.contextmanager
 def _drawing(draws: _FlatDraws) -> Iterator[_FlatDraws]:
-  _ACTIVE.append(draws)
+  _active().append(draws)
   try:
     yield draws
   finally:
-    _ACTIVE.pop()
+    _active().pop()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +102,8 @@ class VarianceScaling:
 
   def __call__(self, key: jax.Array, shape: Any, dtype: Any = jnp.float32) -> jax.Array:
     shape = tuple(int(d) for d in shape)
-    standard = _ACTIVE[-1].take(self.distribution, shape) if _ACTIVE else None
+    active = _active()
+    standard = active[-1].take(self.distribution, shape) if active else None
     if standard is None:  # plain flax use, or `init_with_one_draw`'s counting pass (whose values are discarded)
       standard = _standard(self.distribution, key, shape)
     return (standard * self.stddev(shape)).astype(dtype)
@@ -100,7 +112,13 @@ class VarianceScaling:
 def init_with_one_draw(init: Callable[..., Any], key: jax.Array, *args: Any, **kwargs: Any) -> Any:
   """``init(key, *args, **kwargs)`` (a flax ``Module.init``) with every `VarianceScaling` parameter drawn from one
   flat vector per distribution, itself drawn from ``key``. Jit it as the plain init; the same key gives the same
-  parameters."""
+  parameters.
+
+  Pass the plain ``Module.init``, not a jitted one: a jitted function traced before would replay its cached trace
+  and never call the initializers. The vectors are a temporary as large as the random parameters (210 MB for the
+  paper network). Not for flax's lifted transforms that create parameters per step or copy (``nn.scan``,
+  ``nn.vmap`` with ``variable_axes={"params": 0}``): the initializer is traced once there, so every copy would get
+  the same slice."""
   with _drawing(_FlatDraws(None)) as counting:
     jax.eval_shape(lambda k: init(k, *args, **kwargs), key)  # traces only: how many samples of each kind
   keys = jax.random.split(jax.random.fold_in(key, 0x5eed), len(_DISTRIBUTIONS))
@@ -108,6 +126,5 @@ def init_with_one_draw(init: Callable[..., Any], key: jax.Array, *args: Any, **k
   with _drawing(_FlatDraws(vectors)) as drawing:
     variables = init(key, *args, **kwargs)
   if drawing.used != counting.used:
-    raise RuntimeError(f"the init asked for {drawing.used} samples, but for {counting.used} when counted: its "
-                       "initializers must be called in the same order on every trace")
+    raise RuntimeError(f"{_ORDER_MESSAGE}; asked for {drawing.used} samples, counted {counting.used}")
   return variables

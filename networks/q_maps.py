@@ -254,11 +254,12 @@ class QNetwork:
     # (one image of 2 x 2 cells) instead of running a full 16-rotation forward pass.
     side = 2 * self.config.stride
     dummy = jnp.zeros((1, side, side, 5), jnp.float32)
-    # The parameters are drawn with XLA's RandomBitGenerator ("rbg"), seeded from `rng`. With the default threefry,
-    # each of the paper net's 458 tensors gets its own unrolled hash in the compiled program: on the 2-core CPU the
-    # init compiled in 45-47 s against 22-26 s with rbg (a compile-time cost on every new run, where the GPU has shown
-    # the paper-size trainer's init compiling for over 5 minutes). And all of them come from one flat draw sliced
-    # into the tensors (`init_with_one_draw`), not one draw per tensor. Same `rng`, same parameters on one machine.
+    # All parameters come from one flat draw sliced into the tensors (`init_with_one_draw`), not one draw per tensor:
+    # per-tensor draws made the init slow to compile (README, "Push-grasp trainer: compile"). The draw uses XLA's
+    # RandomBitGenerator ("rbg"), seeded from `rng`: chosen when each tensor had its own draw (threefry then unrolled
+    # a hash per tensor: 45-47 s of compile against 22-26 s on the 2-core CPU), and kept so that the parameters stay
+    # those of the measured runs since the flat draw. Same `rng`, same parameters on one machine; under `jax.vmap`
+    # over keys an rbg draw gives other numbers than the same key unvmapped (each is deterministic).
     init_key = jax.random.wrap_key_data(jax.random.bits(rng, (4,), jnp.uint32), impl="rbg")
     variables = init_with_one_draw(self.model.init, init_key, dummy, False)
     return dict(variables)

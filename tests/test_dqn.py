@@ -114,8 +114,8 @@ def test_vpg_rule_gives_an_action_that_changed_nothing_no_bootstrap():
   env = ToyWorld()
   trainer = dqn.make_train(cfg.train, env=env)
   hp = configs.make_hparams(cfg, env)
-  state = trainer.init(jax.random.PRNGKey(1), hp)
-  for _ in range(12):  # until the buffer holds both kinds (how soon depends on the policy, so on the init)
+  state = trainer.init(jax.random.PRNGKey(0), hp)
+  for _ in range(12):  # until the buffer holds both kinds (one chunk for this key; how soon depends on the init)
     state, _ = trainer.run_chunk(state, hp)
     n = int(state.replay.size)
     stored = jax.device_get(state.replay.storage)
@@ -171,7 +171,7 @@ def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(
   assert sum("actions/s" in line and "ETA" in line for line in lines) == cfg.train.num_chunks  # one per chunk
 
   # One run takes the trainer's own (unvmapped) programs: the run `experiments.train` makes of that seed. (Not bit
-  # for bit the vmapped run of the same key: the initial parameters agree, a grasp outcome differs by iteration 2.)
+  # for bit the vmapped run of the same key: the init's rbg draw gives other numbers under vmap.)
   single_states, single, _ = common.train_runs(trainer, rngs[1:], jax.tree.map(lambda x: x[1:], hparams),
                                                log=lines.append)
   assert single_states.iteration.shape == (1,) and single["loss"].shape == (1, cfg.train.num_iterations)

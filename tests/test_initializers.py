@@ -9,7 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from networks.initializers import VarianceScaling, init_with_one_draw
+from networks import initializers
+from networks.initializers import _TRUNCATED_STD, VarianceScaling, init_with_one_draw
 from networks.q_maps import QNetConfig, make_q_network
 
 
@@ -58,7 +59,7 @@ def test_one_draw_init_has_flaxs_structure_constants_and_spread():
     kernel = np.asarray(p[name]["kernel"])
     assert abs(kernel.std() / std - 1.0) < 0.05, name  # 2,000-37,000 samples: a few % of sampling error
     assert abs(kernel.mean()) < 0.1 * std, name
-  assert np.abs(np.asarray(p["lecun"]["kernel"])).max() <= 2.0 * np.sqrt(1.0 / 64) / 0.87962566103423978 + 1e-6
+  assert np.abs(np.asarray(p["lecun"]["kernel"])).max() <= 2.0 * np.sqrt(1.0 / 64) / _TRUNCATED_STD + 1e-6
   assert not np.allclose(p["b"]["kernel"], p["c"]["kernel"])  # same shape, different slices of the draw
 
 
@@ -70,3 +71,15 @@ def test_q_network_init_is_deterministic_and_differs_by_key():
   assert all(np.array_equal(a, b) for a, b, _ in leaves)
   assert any(not np.array_equal(a, c) for a, _, c in leaves)
   assert all(np.isfinite(np.asarray(a)).all() for a, _, _ in leaves)
+
+
+def test_an_init_that_changes_between_traces_is_refused_by_name():
+  traces = []
+
+  def init(key):  # asks for more samples on its second trace than it was counted for on the first
+    traces.append(key)
+    return {"w": VarianceScaling(1.0, "fan_in")(key, (4 * len(traces), 2))}
+
+  with pytest.raises(RuntimeError, match="same shapes in the same order"):
+    init_with_one_draw(init, jax.random.PRNGKey(0))
+  assert initializers._active() == []  # nothing left behind for the next init
