@@ -44,6 +44,10 @@ def _standard(distribution: str, key: jax.Array, shape: tuple[int, ...]) -> jax.
   return jax.random.truncated_normal(key, -2.0, 2.0, shape, jnp.float32)
 
 
+_ORDER_MESSAGE = ("the init asked for other samples than when counted: its initializers must be called with the "
+                  "same shapes in the same order on every trace (pass the plain Module.init, not a jitted one)")
+
+
 class _FlatDraws:
   """Hands out consecutive slices of one pre-drawn standard vector per distribution (or counts what is asked for)."""
 
@@ -51,24 +55,27 @@ class _FlatDraws:
     self.vectors = vectors  # None: only count
     self.used = dict.fromkeys(_DISTRIBUTIONS, 0)
 
-  def take(self, distribution: str, shape: tuple[int, ...]) -> jax.Array | None:
+  def take(self, distribution: str, shape: tuple[int, ...]) -> jax.Array:
     start, size = self.used[distribution], math.prod(shape)
     self.used[distribution] = start + size
-    if self.vectors is None:
-      return None
+    if self.vectors is None:  # the counting pass, whose values are discarded: no random op to trace
+      return jnp.zeros(shape, jnp.float32)
     if start + size > self.vectors[distribution].shape[0]:
       raise RuntimeError(_ORDER_MESSAGE)
     return self.vectors[distribution][start:start + size].reshape(shape)
 
 
-_ORDER_MESSAGE = ("the init asked for other samples than when counted: its initializers must be called with the "
-                  "same shapes in the same order on every trace (pass the plain Module.init, not a jitted one)")
-_STACK = threading.local()  # per thread, the `init_with_one_draw` calls being traced (innermost last)
+class _Stack(threading.local):
+  """Per thread, the `init_with_one_draw` calls being traced (innermost last)."""
+
+  def __init__(self):
+    self.draws: list[_FlatDraws] = []
+
+
+_STACK = _Stack()
 
 
 def _active() -> list[_FlatDraws]:
-  if not hasattr(_STACK, "draws"):
-    _STACK.draws = []
   return _STACK.draws
 
 
@@ -103,9 +110,7 @@ class VarianceScaling:
   def __call__(self, key: jax.Array, shape: Any, dtype: Any = jnp.float32) -> jax.Array:
     shape = tuple(int(d) for d in shape)
     active = _active()
-    standard = active[-1].take(self.distribution, shape) if active else None
-    if standard is None:  # plain flax use, or `init_with_one_draw`'s counting pass (whose values are discarded)
-      standard = _standard(self.distribution, key, shape)
+    standard = active[-1].take(self.distribution, shape) if active else _standard(self.distribution, key, shape)
     return (standard * self.stddev(shape)).astype(dtype)
 
 
