@@ -195,6 +195,11 @@ VPG_OK = "4.obj 0.9 0.3 0.3 -0.5 0.0 0.026 0 0 0\n"
      r"line 2: the target \(red\) lies outside the workspace"),
     ("g.txt", "red 4.obj -0.5 0 0.026 0 0 0\nblock 3.obj -0.4 0 0.0135 0 0\n",
      r"line 2: 7 fields, a GIT line has 8"),
+    # Comment and blank lines count: the message names the file's own line numbers.
+    ("v.txt", "# two cubes\n" + VPG_OK + "\n4.obj 0.3 0.4 0.6 -0.49 0.0 0.026 0 0 0\n",
+     r"v.txt: line 2 \(cube\) and line 4 \(cube\) overlap by \d+\.\d mm .* move them apart"),
+    ("g.txt", "block 4.obj -0.5 0 0.026 0 0 0\nred 4.obj -0.5 0.04 0.026 0 0 0.3\n",
+     r"g.txt: line 1 \(cube\) and line 2 \(cube\) overlap by .* mm"),
 ])
 def test_malformed_text_fails_with_line(tmp_path, name, text, match):
   with pytest.raises(ValueError, match=match):

@@ -307,6 +307,21 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
   return [_raised(o, dz) if dz else o for o, dz in zip(objs, lift)]
 
 
+def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str], names: Sequence[str]) -> None:
+  """Refuses objects that pass into each other (the physics would fling them apart at the first step).
+
+  ``wheres[i]`` says where object i was read (file and entry), ``names[i]`` how to name it after the first.
+  Run on the poses as written: lifting one object out of the table below can press it into one stacked on it.
+  """
+  overlaps = overlapping_pairs(Scenario("", REFERENCE_WORKSPACE_SIZE, tuple(objs)), tolerance=MAX_OBJECT_PENETRATION)
+  if overlaps:
+    i, j, depth = max(overlaps, key=lambda p: p[2])
+    raise ScenarioError(f"{wheres[i]} ({objs[i].shape}) and {names[j]} ({objs[j].shape}) overlap "
+                        f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
+                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
+                        "pass into each other")
+
+
 def _check_in_workspace(obj: ScenarioObject, size: float, where: str) -> None:
   xy = world_vertices(obj)[:, :2]
   limit = size / 2 + EDGE_TOLERANCE
@@ -342,16 +357,8 @@ def validate(scenario: Scenario, where: str = "",
         pos=_finite_triple(obj.pos, "pos", at, "give [x, y, z] in metres"),
         euler=_finite_triple(obj.euler, "euler", at, "give [rx, ry, rz] in radians"),
         target=bool(obj.target)))
-  # On the poses as written: lifting one object out of the table below can press it into one stacked on it.
-  overlaps = overlapping_pairs(dataclasses.replace(scenario, objects=tuple(written)),
-                               tolerance=MAX_OBJECT_PENETRATION)
-  if overlaps:
-    i, j, depth = max(overlaps, key=lambda p: p[2])
-    raise ScenarioError(f"{where}: objects[{i}] ({written[i].shape}) and objects[{j}] ({written[j].shape}) overlap "
-                        f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
-                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
-                        "pass into each other")
   wheres = [f"{where}: objects[{i}]" for i in range(len(written))]
+  _check_no_overlaps(written, wheres, [f"objects[{i}]" for i in range(len(written))])
   fixed = _rest_on_table(written, wheres, max_penetration)
   for obj, at in zip(fixed, wheres):
     _check_in_workspace(obj, scenario.workspace_size, at)
@@ -520,6 +527,7 @@ def _from_text(path: str, vpg_target_index: int, max_penetration: float) -> Scen
   if not objs:
     raise ScenarioError(f"{path}: every object lies outside the workspace "
                         "x in [-0.724, -0.276], y in [-0.224, 0.224]")
+  _check_no_overlaps(objs, wheres, [w.rsplit(": ", 1)[-1] for w in wheres])
   objs = _rest_on_table(objs, wheres, max_penetration)
   if is_vpg:
     if not 0 <= vpg_target_index < len(objs):
