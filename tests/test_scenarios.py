@@ -163,6 +163,24 @@ def test_what_rests_on_a_lifted_object_goes_up_with_it(tmp_path):
   assert [o.pos[2] for o in loaded] == pytest.approx([0.025, 0.075], abs=2e-4)
 
 
+def test_a_plank_leaning_on_a_carried_block_is_carried_too(tmp_path):
+  """A plank tilted from the table onto a block that rises with the cube under it sorts below that block (its
+  low end is on the table), so a single lowest-first pass would visit it before the block rises and leave the
+  block pressed ~3 mm into it; it must instead rise until it is no deeper in the block than as written."""
+  cube = dict(GOOD, pos=[0, 0, 0.020])  # 5 mm into the table
+  block = dict(GOOD, shape="plank", pos=[0.04, 0, 0.0575], target=False)  # flat on the cube, overhanging +x
+  leaning = dict(GOOD, shape="plank", pos=[0.11786, 0, 0.04883], euler=[0, 1.0, 0], target=False)
+  written = sc.load_scenario(_json(tmp_path, [dict(cube, pos=[0, 0, 0.025]), dict(block, pos=[0.04, 0, 0.0625]),
+                                              dict(leaning, pos=[0.11786, 0, 0.05383])])).objects
+  as_written = sc.penetration_depth(written[2], written[1])  # the same scene 5 mm up: nothing to lift
+  assert 3e-4 < as_written < 1e-3
+  loaded = sc.load_scenario(_json(tmp_path, [cube, block, leaning])).objects
+  assert loaded[0].pos[2] == pytest.approx(0.025, abs=1e-6)
+  assert loaded[1].pos[2] == pytest.approx(0.0625, abs=2e-4)
+  assert sc.penetration_depth(loaded[2], loaded[1]) <= as_written + sc.CARRY_TOLERANCE + 1e-6
+  assert loaded[2].pos[2] > leaning["pos"][2] + 4e-3
+
+
 def test_json_syntax_error_names_line(tmp_path):
   path = _write(tmp_path, "bad.json", '{\n  "workspace": {"size": 0.448},\n  "objects": [\n    {"shape": "cube",,}\n  ]\n}\n')
   with pytest.raises(ValueError, match=r"bad.json: line 4: invalid JSON"):

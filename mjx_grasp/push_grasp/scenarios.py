@@ -282,18 +282,23 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
 
   Lifting only the lowest object of a stack would press it into the one above by as much as it rose (up to
   ``max_penetration``). Each object, taken from the lowest up, is raised as little as keeps it no deeper in every
-  object below it than it was as written (bisection along z; the relative pose as written is always such a lift).
+  object lifted more than it than it was as written (bisection along z; the relative pose as written is always such
+  a lift). The pass repeats until nothing rises: a tilted object can sort below one it leans on (a plank from the
+  table onto a block carried up by the block under it), and that one only rises after the plank was visited.
   """
   lift = [_settle_on_table(o, w, max_penetration).pos[2] - o.pos[2] for o, w in zip(objs, wheres)]
-  if max(lift, default=0.0) > 0.0:
-    order = sorted(range(len(objs)), key=lambda i: float(world_vertices(objs[i])[:, 2].min()))
-    for k, i in enumerate(order):
-      for j in order[:k]:
-        if lift[j] <= lift[i]:
+  if max(lift, default=0.0) <= 0.0:
+    return list(objs)
+  order = sorted(range(len(objs)), key=lambda i: float(world_vertices(objs[i])[:, 2].min()))
+  for _ in range(len(objs)):  # each pass carries a lift at least one object further up a chain
+    raised_any = False
+    for i in order:
+      for j in order:
+        if lift[j] <= lift[i]:  # also j == i
           continue
         allowed = penetration_depth(objs[i], objs[j]) + CARRY_TOLERANCE
-        below = _world_parts(_raised(objs[j], lift[j]))  # once, not once per bisection step
-        depth_at = lambda dz: _parts_depth(_world_parts(_raised(objs[i], dz)), below)  # noqa: E731
+        other = _world_parts(_raised(objs[j], lift[j]))  # once, not once per bisection step
+        depth_at = lambda dz: _parts_depth(_world_parts(_raised(objs[i], dz)), other)  # noqa: E731
         if depth_at(lift[i]) <= allowed:
           continue
         low, high = lift[i], lift[j]
@@ -303,7 +308,9 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
             high = mid
           else:
             low = mid
-        lift[i] = high
+        lift[i], raised_any = high, True
+    if not raised_any:
+      break
   return [_raised(o, dz) if dz else o for o, dz in zip(objs, lift)]
 
 
