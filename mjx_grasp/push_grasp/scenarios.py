@@ -282,8 +282,8 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
 
   Lifting only the lowest object of a stack would press it into the one above by as much as it rose (up to
   ``max_penetration``). Each object, taken from the lowest up, is raised as little as keeps it no deeper in every
-  object lifted more than it than it was as written (bisection along z; the relative pose as written is always such
-  a lift). The pass repeats until nothing rises: a tilted object can sort below one it leans on (a plank from the
+  object lifted more than itself than it was as written (bisection along z; the relative pose as written is always
+  such a lift). The pass repeats until nothing rises: a tilted object can sort below one it leans on (a plank from the
   table onto a block carried up by the block under it), and that one only rises after the plank was visited.
   """
   lift = [_settle_on_table(o, w, max_penetration).pos[2] - o.pos[2] for o, w in zip(objs, wheres)]
@@ -314,16 +314,17 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
   return [_raised(o, dz) if dz else o for o, dz in zip(objs, lift)]
 
 
-def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str], names: Sequence[str]) -> None:
+def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str]) -> None:
   """Refuses objects that pass into each other (the physics would fling them apart at the first step).
 
-  ``wheres[i]`` says where object i was read (file and entry), ``names[i]`` how to name it after the first.
+  ``wheres[i]`` says where object i was read ("file: entry"); the message names the second by its entry alone.
   Run on the poses as written: lifting one object out of the table below can press it into one stacked on it.
   """
   overlaps = overlapping_pairs(Scenario("", REFERENCE_WORKSPACE_SIZE, tuple(objs)), tolerance=MAX_OBJECT_PENETRATION)
   if overlaps:
     i, j, depth = max(overlaps, key=lambda p: p[2])
-    raise ScenarioError(f"{wheres[i]} ({objs[i].shape}) and {names[j]} ({objs[j].shape}) overlap "
+    second = wheres[j].rsplit(": ", 1)[-1]
+    raise ScenarioError(f"{wheres[i]} ({objs[i].shape}) and {second} ({objs[j].shape}) overlap "
                         f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
                         f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
                         "pass into each other")
@@ -365,7 +366,7 @@ def validate(scenario: Scenario, where: str = "",
         euler=_finite_triple(obj.euler, "euler", at, "give [rx, ry, rz] in radians"),
         target=bool(obj.target)))
   wheres = [f"{where}: objects[{i}]" for i in range(len(written))]
-  _check_no_overlaps(written, wheres, [f"objects[{i}]" for i in range(len(written))])
+  _check_no_overlaps(written, wheres)
   fixed = _rest_on_table(written, wheres, max_penetration)
   for obj, at in zip(fixed, wheres):
     _check_in_workspace(obj, scenario.workspace_size, at)
@@ -534,7 +535,7 @@ def _from_text(path: str, vpg_target_index: int, max_penetration: float) -> Scen
   if not objs:
     raise ScenarioError(f"{path}: every object lies outside the workspace "
                         "x in [-0.724, -0.276], y in [-0.224, 0.224]")
-  _check_no_overlaps(objs, wheres, [w.rsplit(": ", 1)[-1] for w in wheres])
+  _check_no_overlaps(objs, wheres)
   objs = _rest_on_table(objs, wheres, max_penetration)
   if is_vpg:
     if not 0 <= vpg_target_index < len(objs):
