@@ -221,10 +221,15 @@ def _parts_depth(parts_a: list, parts_b: list) -> float:
 def overlapping_pairs(scenario: Scenario, tolerance: float = 1e-3
                       ) -> list[tuple[int, int, float]]:
   """Pairs (i, j, depth) of objects that penetrate by more than `tolerance`."""
-  parts = [_world_parts(o) for o in scenario.objects]  # once per object, not once per pair
+  return _overlapping_objects(scenario.objects, tolerance)
+
+
+def _overlapping_objects(objs: Sequence[ScenarioObject], tolerance: float) -> list[tuple[int, int, float]]:
+  """`overlapping_pairs` of a list of objects."""
+  parts = [_world_parts(o) for o in objs]  # once per object, not once per pair
   out = []
-  for i in range(len(scenario.objects)):
-    for j in range(i + 1, len(scenario.objects)):
+  for i in range(len(objs)):
+    for j in range(i + 1, len(objs)):
       d = _parts_depth(parts[i], parts[j])
       if d > tolerance:
         out.append((i, j, d))
@@ -290,13 +295,14 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
   if max(lift, default=0.0) <= 0.0:
     return list(objs)
   order = sorted(range(len(objs)), key=lambda i: float(world_vertices(objs[i])[:, 2].min()))
+  as_written = [_world_parts(o) for o in objs]  # once per object, not once per pair and pass
   for _ in range(len(objs)):  # each pass carries a lift at least one object further up a chain
     raised_any = False
     for i in order:
       for j in order:
         if lift[j] <= lift[i]:  # also j == i
           continue
-        allowed = penetration_depth(objs[i], objs[j]) + CARRY_TOLERANCE
+        allowed = _parts_depth(as_written[i], as_written[j]) + CARRY_TOLERANCE
         other = _world_parts(_raised(objs[j], lift[j]))  # once, not once per bisection step
         depth_at = lambda dz: _parts_depth(_world_parts(_raised(objs[i], dz)), other)  # noqa: E731
         if depth_at(lift[i]) <= allowed:
@@ -320,7 +326,7 @@ def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str]) ->
   ``wheres[i]`` says where object i was read ("file: entry"); the message names the second by its entry alone.
   Run on the poses as written: lifting one object out of the table below can press it into one stacked on it.
   """
-  overlaps = overlapping_pairs(Scenario("", REFERENCE_WORKSPACE_SIZE, tuple(objs)), tolerance=MAX_OBJECT_PENETRATION)
+  overlaps = _overlapping_objects(objs, MAX_OBJECT_PENETRATION)
   if overlaps:
     i, j, depth = max(overlaps, key=lambda p: p[2])
     second = wheres[j].rsplit(": ", 1)[-1]
