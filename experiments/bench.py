@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m experiments.bench --suite {env,networks,train,catch,compile}``.
+"""Benchmarks: ``python -m experiments.bench --suite {env,physics,networks,train,catch,compile}``.
 
 Each suite lives in ``experiments/benchmarks/<suite>.py`` and exposes
 ``add_arguments(parser)`` and ``run(args) -> dict``. Every result carries the
@@ -16,7 +16,7 @@ import traceback
 
 from experiments.common import device_info, write_json_atomic
 
-SUITES = ("env", "networks", "train", "catch", "compile")
+SUITES = ("env", "physics", "networks", "train", "catch", "compile")
 
 
 _ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -14,6 +14,11 @@
 #                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS). Measured
 #                      on an H100 at 65,536 / 131,072 trials: unrolling +4 %, CUDA graphs +0 % (README)
 #   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
+#   bench-physics      one physics step split into MJX's stages (collision, constraints, solver, ...) at each of
+#                      PHYS_BATCHES (default "32 256"; pool ENV_POOL), for each of PHYS_VARIANTS (default: the
+#                      library's, MJX's dense cone Hessian, pyramidal cones; see experiments/benchmarks/physics.py).
+#                      On an H100 on 2026-12-22 the physics ran ~1,300-1,400 scene steps/s at 32 to 256 scenes
+#                      (README), before the blocked cone Hessian (mjx_grasp/mjx_solver.py); this says what it runs now
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
 #                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init 96 s before the
@@ -150,6 +155,12 @@ for s in "$@"; do
       for b in ${ENV_BATCHES:-1024}; do
         stage bench-env-$b ${ENV_S:-200} $PY -m experiments.bench --suite env --batch $b --objects ${ENV_OBJECTS:-7} \
           ${ENV_POOL:+--pool $ENV_POOL} --json "$WORK/bench_env_$b.json"
+      done ;;
+    bench-physics)
+      for b in ${PHYS_BATCHES:-32 256}; do
+        stage bench-physics-$b ${PHYS_S:-240} $PY -m experiments.bench --suite physics --batch $b \
+          --objects ${ENV_OBJECTS:-7} ${ENV_POOL:+--pool $ENV_POOL} \
+          --variants "${PHYS_VARIANTS:-default;cone_hessian=dense;cone=pyramidal}" --json "$WORK/bench_physics_$b.json"
       done ;;
     bench-train)
       stage bench-train ${TRAIN_S:-300} "${trainer[@]}" $PY -m experiments.bench --suite train --config paper \

@@ -40,7 +40,11 @@ class SceneConfig:
       several copies. Default: one slot per shape of the VPG/GIT block set.
     base_pos: world position of the UR5 base, on the workspace's -x side.
     timestep: physics step (s).
-    iterations, ls_iterations: Newton solver iterations / line-search steps.
+    solver: MuJoCo's constraint solver, "Newton" or "CG". Newton factors an
+      nv x nv Hessian every iteration; CG needs no factorisation (more
+      iterations for the same accuracy). Which is faster where is measured by
+      ``python -m experiments.bench --suite physics``.
+    iterations, ls_iterations: solver iterations / line-search steps.
     cone: friction cone, "elliptic" or "pyramidal". Elliptic with impratio 1
       holds grasps (platform.md); pyramidal lets pads sink into objects.
     impratio: frictional-to-normal constraint impedance ratio.
@@ -75,6 +79,7 @@ class SceneConfig:
   timestep: float = 0.002
   iterations: int = 5
   ls_iterations: int = 6
+  solver: str = "Newton"
   cone: str = "elliptic"
   impratio: float = 1.0
   object_friction: float = 1.0
@@ -99,6 +104,11 @@ class SceneConfig:
           f"e.g. {objects.SHAPES}; got {self.object_pool!r}")
     for name in self.object_pool:
       objects.shape_parts(name)  # raises ValueError naming the valid shapes
+    if self.solver not in ("Newton", "CG"):
+      raise ValueError(f"SceneConfig.solver must be 'Newton' or 'CG', got {self.solver!r}")
+    if self.iterations < 1 or self.ls_iterations < 1:
+      raise ValueError(f"SceneConfig.iterations and ls_iterations must be >= 1, got "
+                       f"{self.iterations} and {self.ls_iterations}")
     if self.cone not in ("elliptic", "pyramidal"):
       raise ValueError(f"SceneConfig.cone must be 'elliptic' or 'pyramidal', "
                        f"got {self.cone!r}")
@@ -251,7 +261,7 @@ def _model_xml(cfg: SceneConfig, park_pos, park_quat) -> str:
   return f"""<mujoco model="ur5_push_grasp">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{cfg.timestep}" integrator="implicitfast" cone="{cfg.cone}"
-          impratio="{cfg.impratio}" solver="Newton" iterations="{cfg.iterations}"
+          impratio="{cfg.impratio}" solver="{cfg.solver}" iterations="{cfg.iterations}"
           ls_iterations="{cfg.ls_iterations}"/>
   <default>{robot.robot_default_xml(rc)}
   </default>

@@ -1,0 +1,176 @@
+"""Where a push-grasp physics step's time goes: ``python -m experiments.bench --suite physics``.
+
+On an H100 (2026-12-22, README) a batched physics step of the 7-object scene cost 24 ms at 32 scenes and 183 ms at
+256: ~1,300-1,400 scene steps/s whatever the batch, the speed of the 2-core CPU. This suite splits one step
+into MJX's stages and times each on its own, for each of several physics settings (``--variants``), so that one
+device call says which stage scales with the batch and whether another solver, cone or cone Hessian
+(``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) changes it:
+
+  smooth      kinematics, centres of mass, composite inertia, mass-matrix factorisation
+  collision   every candidate geom pair's contacts (MJX computes all of them, near or not)
+  constraint  the contact and limit constraint rows (Jacobians, impedances)
+  dynamics    velocity terms, actuation, smooth acceleration
+  solver      the constraint solver (Newton: an nv x nv Cholesky per iteration)
+  integrate   the integrator (implicitfast: another Cholesky)
+  step        the whole ``mjx.step``, for comparison with the stages' sum
+  rollout     ``--reps`` steps in one ``lax.scan``, as `scene.settle` and the primitives run them (per step)
+
+Each stage is one jitted, vmapped call on the same settled scene batch, and the best of ``--repeats`` calls is
+reported. (Not a scan of the stage: a stage whose output does not feed its own input is loop-invariant, and XLA
+hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``, private API: this is a
+diagnostic, pinned to the mujoco version it prints).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from mjx_grasp import mjx_solver
+from mjx_grasp.push_grasp import scene
+
+STAGES = ("smooth", "collision", "constraint", "dynamics", "solver", "integrate", "step", "rollout")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+  parser.add_argument("--batch", type=int, default=16, help="scenes in a batch")
+  parser.add_argument("--objects", type=int, default=7, help="objects per scene (the rest of the pool parked)")
+  parser.add_argument("--pool", default=None,
+                      help="comma-separated object pool (default: one slot per shape of the block set)")
+  parser.add_argument("--variants", default="default",
+                      help="';'-separated physics settings, each 'default' or comma-separated SceneConfig "
+                           "key=value overrides, e.g. 'default;solver=CG;cone=pyramidal;iterations=2'")
+  parser.add_argument("--settle-steps", type=int, default=200, help="physics steps before timing (contacts form)")
+  parser.add_argument("--reps", type=int, default=20, help="physics steps of the timed rollout (one lax.scan)")
+  parser.add_argument("--repeats", type=int, default=5, help="timed calls per figure (the best is reported)")
+  parser.add_argument("--seed", type=int, default=0)
+
+
+HESSIANS = ("blocked", "dense")
+
+
+def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig, str]:
+  """'default' or 'key=value,key=value' applied to ``base``: SceneConfig fields of type int, float or str, and
+  ``cone_hessian`` (blocked, the library's, or dense, MJX's own; `mjx_grasp.mjx_solver`). Returns (config, hessian)."""
+  text = text.strip()
+  if text in ("", "default"):
+    return base, "blocked"
+  fields = {f.name for f in dataclasses.fields(scene.SceneConfig)}
+  changes, hessian = {}, "blocked"
+  for item in text.split(","):
+    key, sep, value = (part.strip() for part in item.partition("="))
+    if sep and key == "cone_hessian":
+      if value not in HESSIANS:
+        raise ValueError(f"--variants: cone_hessian={value!r}; choose {' or '.join(HESSIANS)}")
+      hessian = value
+      continue
+    if not sep or key not in fields:
+      raise ValueError(f"--variants: {item!r} is not KEY=VALUE with KEY a SceneConfig field or cone_hessian "
+                       f"(e.g. solver=CG, cone=pyramidal, iterations=2, cone_hessian=dense)")
+    kind = type(getattr(base, key))
+    if kind not in (int, float, str):
+      raise ValueError(f"--variants: {key} is not a number or a string setting; set it in a config instead")
+    try:
+      changes[key] = kind(value)
+    except ValueError:
+      raise ValueError(f"--variants: {key} must be {'an integer' if kind is int else 'a number'}, "
+                       f"got {value!r}") from None
+  return dataclasses.replace(base, **changes), hessian  # SceneConfig checks the values
+
+
+def _stage_functions(m: mjx.Model) -> dict:
+  from mujoco.mjx._src import collision_driver, constraint, forward, smooth, solver
+
+  def smooth_part(d):
+    for fn in (smooth.kinematics, smooth.com_pos, smooth.camlight, smooth.tendon, smooth.crb,
+               smooth.tendon_armature, smooth.factor_m):
+      d = fn(m, d)
+    return d
+
+  def dynamics(d):
+    d = forward.fwd_velocity(m, d)
+    d = forward.fwd_actuation(m, d)
+    return forward.fwd_acceleration(m, d)
+
+  integrators = {mujoco.mjtIntegrator.mjINT_EULER: forward.euler,
+                 mujoco.mjtIntegrator.mjINT_IMPLICITFAST: forward.implicit}
+  integrate = integrators[int(m.opt.integrator)]
+  return {
+      "smooth": smooth_part,
+      "collision": lambda d: collision_driver.collision(m, d),
+      "constraint": lambda d: smooth.transmission(m, constraint.make_constraint(m, d)),
+      "dynamics": dynamics,
+      "solver": lambda d: solver.solve(m, d),
+      "integrate": lambda d: integrate(m, d),
+      "step": lambda d: mjx.step(m, d),
+  }
+
+
+def _best_time(fn, arg, repeats: int) -> float:
+  jax.block_until_ready(fn(arg))  # compile + warm up
+  best = float("inf")
+  for _ in range(repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(arg))
+    best = min(best, time.perf_counter() - t0)
+  return best
+
+
+def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
+  """Settles a batch with the process's default cone Hessian, then times each stage traced with ``hessian``'s."""
+  model, layout = scene.build_model(cfg)
+  m = mjx.put_model(model)
+  b = args.batch
+
+  def drop(key):
+    pos, quat, active = scene.sample_drop_poses(key, cfg, args.objects)
+    return scene.set_object_poses(layout, scene.initial_data(model, layout), pos, quat, active)
+
+  settle = jax.jit(jax.vmap(lambda d: mjx.forward(m, scene.settle(m, d, args.settle_steps, layout))))
+  data = jax.block_until_ready(settle(jax.jit(jax.vmap(drop))(jax.random.split(jax.random.PRNGKey(args.seed), b))))
+  mjx_solver.install(hessian == "blocked")
+  impl = data._impl
+  touching = np.asarray(impl.contact.dist < 0).sum(axis=-1) if impl.contact.dist.size else np.zeros(b)
+  out = {"cone_hessian": "blocked" if mjx_solver.installed() else "dense", "ncon": int(impl.contact.dist.shape[-1]),
+         "nefc": int(impl.efc_J.shape[-2]), "nv": int(model.nv), "contacts_touching_mean": float(np.mean(touching)), "ms_per_batched_step": {}}
+  stages = _stage_functions(m)
+  stages["rollout"] = lambda d: jax.lax.scan(lambda c, _: (mjx.step(m, c), None), d, None, length=args.reps)[0]
+  for name, fn in stages.items():
+    seconds = _best_time(jax.jit(jax.vmap(fn)), data, args.repeats) / (args.reps if name == "rollout" else 1)
+    out["ms_per_batched_step"][name] = 1e3 * seconds
+    print(f"  {name:<10} {1e3 * seconds:9.3f} ms per batched step ({b} scenes)", flush=True)
+  staged = sum(v for k, v in out["ms_per_batched_step"].items() if k not in ("step", "rollout"))
+  out["stages_sum_ms"] = staged
+  out["scene_steps_per_s"] = b / (out["ms_per_batched_step"]["rollout"] / 1e3)
+  return out
+
+
+def run(args) -> dict:
+  if args.batch < 1:
+    raise ValueError(f"--batch must be >= 1, got {args.batch}")
+  if args.reps < 1 or args.repeats < 1:
+    raise ValueError("--reps and --repeats must be >= 1")
+  base = (scene.SceneConfig() if args.pool is None else scene.SceneConfig(object_pool=tuple(args.pool.split(","))))
+  if not 0 <= args.objects <= len(base.object_pool):
+    raise ValueError(f"--objects must be in [0, {len(base.object_pool)}] (the pool size), got {args.objects}")
+  variants = [v.strip() or "default" for v in args.variants.split(";")]
+  parsed = [parse_variant(v, base) for v in variants]  # every variant checked before anything compiles
+  result = {"batch": args.batch, "objects": args.objects, "pool": list(base.object_pool),
+            "mujoco_version": mujoco.__version__, "reps": args.reps, "variants": {}}
+  for text, (cfg, hessian) in zip(variants, parsed):
+    print(f"[physics] {text}: batch {args.batch}, {args.objects} objects", flush=True)
+    try:
+      r = time_variant(cfg, hessian, args)
+    finally:  # the default back
+      mjx_solver.install_default()
+    print(f"[physics] {text}: {r['scene_steps_per_s']:,.0f} scene steps/s; ncon {r['ncon']} "
+          f"({r['contacts_touching_mean']:.1f} touching), nefc {r['nefc']}", flush=True)
+    result["variants"][text] = r
+  return result
