@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
 
+from experiments.benchmarks.env import _best_time
 from mjx_grasp import mjx_solver
 from mjx_grasp.push_grasp import scene
 
@@ -113,16 +112,6 @@ def _stage_functions(m: mjx.Model) -> dict:
   }
 
 
-def _best_time(fn, arg, repeats: int) -> float:
-  jax.block_until_ready(fn(arg))  # compile + warm up
-  best = float("inf")
-  for _ in range(repeats):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(arg))
-    best = min(best, time.perf_counter() - t0)
-  return best
-
-
 def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   """Settles a batch with the process's default cone Hessian, then times each stage traced with ``hessian``'s."""
   model, layout = scene.build_model(cfg)
@@ -143,7 +132,7 @@ def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   stages = _stage_functions(m)
   stages["rollout"] = lambda d: jax.lax.scan(lambda c, _: (mjx.step(m, c), None), d, None, length=args.reps)[0]
   for name, fn in stages.items():
-    seconds = _best_time(jax.jit(jax.vmap(fn)), data, args.repeats) / (args.reps if name == "rollout" else 1)
+    seconds = _best_time(jax.jit(jax.vmap(fn)), data, repeats=args.repeats) / (args.reps if name == "rollout" else 1)
     out["ms_per_batched_step"][name] = 1e3 * seconds
     print(f"  {name:<10} {1e3 * seconds:9.3f} ms per batched step ({b} scenes)", flush=True)
   staged = sum(v for k, v in out["ms_per_batched_step"].items() if k not in ("step", "rollout"))
