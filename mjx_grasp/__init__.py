@@ -2,6 +2,6 @@
 
 from mjx_grasp import mjx_solver as _mjx_solver
 
-# MJX's Newton Hessian for elliptic cones without its dense nefc x nefc matrix (same numbers up to rounding,
-# 2-3x faster physics steps for the push-grasp scene): see mjx_grasp/mjx_solver.py.
+# MJX's Newton Hessian for elliptic cones without its dense nefc x nefc matrix: the same numbers up to rounding;
+# for the push-grasp scene 1.8x the physics steps/s on the 2-core CPU, 38x on an H100 at 256 scenes (README).
 _mjx_solver.install_default()
