@@ -21,8 +21,8 @@
 #                      (README), before the blocked cone Hessian (mjx_grasp/mjx_solver.py); this says what it runs now
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
-#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init 96 s before the
-#                      no-repeat rule, > 270 s at dd93c99, unmeasured since init builds no masks: give it TRAIN_S=560)
+#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init compiled in 36 s
+#                      on 2026-12-22 and ran 329 s before the blocked cone Hessian: give it TRAIN_S=560)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
 #                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
