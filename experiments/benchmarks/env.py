@@ -48,7 +48,8 @@ def _best_time(fn, *args, repeats: int) -> float:
   return best
 
 
-def run(args) -> dict:
+def scene_config(args) -> scene.SceneConfig:
+  """The scene of ``--pool``, after checking ``--batch`` and ``--objects`` (this suite's and the physics suite's)."""
   if args.batch < 1:
     raise ValueError(f"--batch must be >= 1, got {args.batch}")
   cfg = (scene.SceneConfig() if args.pool is None
@@ -56,6 +57,19 @@ def run(args) -> dict:
   if not 0 <= args.objects <= len(cfg.object_pool):
     raise ValueError(f"--objects must be in [0, {len(cfg.object_pool)}] (the "
                      f"pool size), got {args.objects}")
+  return cfg
+
+
+def dropped_scenes(cfg, model, layout, num_objects: int, keys: jax.Array) -> mjx.Data:
+  """One scene per key: ``num_objects`` objects dropped above the table (`scene.sample_drop_poses`), not settled."""
+  def drop(key):
+    pos, quat, active = scene.sample_drop_poses(key, cfg, num_objects)
+    return scene.set_object_poses(layout, scene.initial_data(model, layout), pos, quat, active)
+  return jax.jit(jax.vmap(drop))(keys)
+
+
+def run(args) -> dict:
+  cfg = scene_config(args)
   model, layout = scene.build_model(cfg)
   mjx_model = mjx.put_model(model)
   b = args.batch
@@ -66,13 +80,8 @@ def run(args) -> dict:
   # and the timing: every distinct scan length would compile MJX again.
   steps = jax.jit(jax.vmap(lambda d: scene.settle(mjx_model, d, args.steps, layout)))
 
-  def drop(key):
-    pos, quat, active = scene.sample_drop_poses(key, cfg, args.objects)
-    data = scene.initial_data(model, layout)
-    return scene.set_object_poses(layout, data, pos, quat, active)
-
   t0 = time.perf_counter()
-  data = jax.jit(jax.vmap(drop))(jax.random.split(k_drop, b))
+  data = dropped_scenes(cfg, model, layout, args.objects, jax.random.split(k_drop, b))
   for _ in range(max(1, -(-args.settle_steps // args.steps))):
     data = steps(data)
   data = jax.block_until_ready(data)

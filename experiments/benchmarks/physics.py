@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from experiments.benchmarks.env import _best_time
+from experiments.benchmarks.env import _best_time, dropped_scenes, scene_config
 from mjx_grasp import mjx_solver
 from mjx_grasp.push_grasp import scene
 
@@ -117,38 +117,30 @@ def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   model, layout = scene.build_model(cfg)
   m = mjx.put_model(model)
   b = args.batch
-
-  def drop(key):
-    pos, quat, active = scene.sample_drop_poses(key, cfg, args.objects)
-    return scene.set_object_poses(layout, scene.initial_data(model, layout), pos, quat, active)
-
   settle = jax.jit(jax.vmap(lambda d: mjx.forward(m, scene.settle(m, d, args.settle_steps, layout))))
-  data = jax.block_until_ready(settle(jax.jit(jax.vmap(drop))(jax.random.split(jax.random.PRNGKey(args.seed), b))))
+  keys = jax.random.split(jax.random.PRNGKey(args.seed), b)
+  data = jax.block_until_ready(settle(dropped_scenes(cfg, model, layout, args.objects, keys)))
   mjx_solver.install(hessian == "blocked")
   impl = data._impl
-  touching = np.asarray(impl.contact.dist < 0).sum(axis=-1) if impl.contact.dist.size else np.zeros(b)
+  touching = np.asarray(impl.contact.dist < 0).sum(axis=-1)  # (b,); zeros where the model has no contacts
   out = {"cone_hessian": "blocked" if mjx_solver.installed() else "dense", "ncon": int(impl.contact.dist.shape[-1]),
-         "nefc": int(impl.efc_J.shape[-2]), "nv": int(model.nv), "contacts_touching_mean": float(np.mean(touching)), "ms_per_batched_step": {}}
+         "nefc": int(impl.efc_J.shape[-2]), "nv": int(model.nv), "contacts_touching_mean": float(np.mean(touching)),
+         "ms_per_batched_step": {}}
   stages = _stage_functions(m)
   stages["rollout"] = lambda d: jax.lax.scan(lambda c, _: (mjx.step(m, c), None), d, None, length=args.reps)[0]
   for name, fn in stages.items():
     seconds = _best_time(jax.jit(jax.vmap(fn)), data, repeats=args.repeats) / (args.reps if name == "rollout" else 1)
     out["ms_per_batched_step"][name] = 1e3 * seconds
     print(f"  {name:<10} {1e3 * seconds:9.3f} ms per batched step ({b} scenes)", flush=True)
-  staged = sum(v for k, v in out["ms_per_batched_step"].items() if k not in ("step", "rollout"))
-  out["stages_sum_ms"] = staged
+  out["stages_sum_ms"] = sum(v for k, v in out["ms_per_batched_step"].items() if k not in ("step", "rollout"))
   out["scene_steps_per_s"] = b / (out["ms_per_batched_step"]["rollout"] / 1e3)
   return out
 
 
 def run(args) -> dict:
-  if args.batch < 1:
-    raise ValueError(f"--batch must be >= 1, got {args.batch}")
+  base = scene_config(args)
   if args.reps < 1 or args.repeats < 1:
     raise ValueError("--reps and --repeats must be >= 1")
-  base = (scene.SceneConfig() if args.pool is None else scene.SceneConfig(object_pool=tuple(args.pool.split(","))))
-  if not 0 <= args.objects <= len(base.object_pool):
-    raise ValueError(f"--objects must be in [0, {len(base.object_pool)}] (the pool size), got {args.objects}")
   variants = [v.strip() or "default" for v in args.variants.split(";")]
   parsed = [parse_variant(v, base) for v in variants]  # every variant checked before anything compiles
   result = {"batch": args.batch, "objects": args.objects, "pool": list(base.object_pool),
