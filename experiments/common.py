@@ -80,10 +80,12 @@ def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: fl
 
   mean = {k: float(np.mean(v)) for k, v in metrics.items()}
   failures = int(np.sum(metrics.get("physics_failures", 0)))
+  saturated = int(np.sum(metrics.get("contacts_saturated", 0)))
   return (f"[{label}] it {iteration}/{total}  {rate:.1f} actions/s  ETA {format_eta(eta_s)}  "
           f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
           f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
           + (f"  physics failures {failures}" if failures else "")
+          + (f"  contact cap reached {saturated} times (raise train.env.scene.max_contacts)" if saturated else "")
           + ("  (rate and ETA include the compile)" if includes_compile else ""))
 
 

@@ -117,9 +117,20 @@ def _paper_net(**kw: Any) -> Any:
                        "scenes_per_call": 32, **kw})
 
 
+def _paper_env(reward: str = "dense") -> Any:
+  """The world of the paper-scale configs: 224 x 224 heightmaps, the block set, the 128 deepest contacts.
+
+  MJX emits 4 contacts per candidate geom pair, touching or not (416 in the block set's scene, 360 in the 11 slots of
+  four hard scenes), and its solver works on all of them. At most 62 touched at once in pushes and grasps on the
+  densest hard scenes (docs/results/contact_cap_2026-12-22): keeping the 128 deepest leaves the physics as it is
+  with the solver's matrices about 3x smaller, and the trainer reports any step that needed more.
+  """
+  return _env_config(224, reward, **{"scene.max_contacts": 128})
+
+
 def _paper_train(**kw: Any) -> dqn.TrainConfig:
   base = dict(
-      env=_env_config(224),
+      env=_paper_env(),
       network=_paper_net(),
       num_scenes=256,
       num_iterations=2500,
@@ -202,7 +213,7 @@ def grasping_only() -> RunConfig:
 def vpg_target() -> RunConfig:
   """Baseline VPG-Target: VPG's networks (per primitive a DenseNet-121 on colour + target mask and one on depth),
   VPG's sparse reward."""
-  train = _paper_train(env=_env_config(224, reward="sparse"),
+  train = _paper_train(env=_paper_env(reward="sparse"),
                        network=_paper_net(arch="densenet121", cam=False, streams="colour_depth"))
   return dataclasses.replace(paper(), name="vpg_target", train=train)
 
@@ -221,7 +232,7 @@ def ablation_dense_no_attention() -> RunConfig:
 
 def ablation_neither() -> RunConfig:
   """Neither attention nor the dense reward (sparse VPG-Target reward)."""
-  train = _paper_train(env=_env_config(224, reward="sparse"), network=_paper_net(cam=False))
+  train = _paper_train(env=_paper_env(reward="sparse"), network=_paper_net(cam=False))
   return dataclasses.replace(paper(), name="ablation_neither", train=train)
 
 

@@ -265,6 +265,10 @@ def main(argv: list[str] | None = None) -> int:
   o = result["overall"]
   print(f"[evaluate] success {100 * o['success_rate']:.1f} % over {o['trials']} trials, mean actions "
         f"{o['mean_actions']}, wall {result['wall_time_s']:.1f} s -> {args.out}")
+  if o.get("contacts_saturated"):
+    print(f"[evaluate] warning: {o['contacts_saturated']} actions ran out of contact slots (every one of the "
+          "train.env.scene.max_contacts kept touched), so some contacts were dropped; evaluate a run trained with a "
+          "higher cap", file=sys.stderr)
   return 0
 
 

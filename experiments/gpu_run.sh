@@ -13,12 +13,14 @@
 #   bench-catch-latency bench-catch again with the physics loop unrolled (physics_unroll=CATCH_UNROLL) and, separately,
 #                      with XLA's CUDA-graph command buffers extended to while loops (CATCH_XLA_FLAGS). Measured
 #                      on an H100 at 65,536 / 131,072 trials: unrolling +4 %, CUDA graphs +0 % (README)
-#   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL)
+#   bench-env          push-grasp physics / primitives / heightmaps at each of ENV_BATCHES (pool ENV_POOL; all
+#                      contacts, or the ENV_MAX_CONTACTS deepest, e.g. 128 as the paper configs)
 #   bench-physics      one physics step split into MJX's stages (collision, constraints, solver, ...) at each of
 #                      PHYS_BATCHES (default "32 256"; pool ENV_POOL), for each of PHYS_VARIANTS (default: the
-#                      library's, MJX's dense cone Hessian, pyramidal cones; see experiments/benchmarks/physics.py).
-#                      On an H100 on 2026-12-22 the physics ran ~1,300-1,400 scene steps/s at 32 to 256 scenes
-#                      (README), before the blocked cone Hessian (mjx_grasp/mjx_solver.py); this says what it runs now
+#                      library's, the 128 and 64 deepest contacts (SceneConfig.max_contacts; the paper configs keep
+#                      128), pyramidal cones; see experiments/benchmarks/physics.py). On an H100 on 2026-12-22 the
+#                      blocked cone Hessian (mjx_grasp/mjx_solver.py) ran 53k-112k scene steps/s at 256-4,096
+#                      scenes, without a contact cap (README); this says where its time goes and what the cap saves
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
 #                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init compiled in 36 s
@@ -154,13 +156,13 @@ for s in "$@"; do
     bench-env)
       for b in ${ENV_BATCHES:-1024}; do
         stage bench-env-$b ${ENV_S:-200} $PY -m experiments.bench --suite env --batch $b --objects ${ENV_OBJECTS:-7} \
-          ${ENV_POOL:+--pool $ENV_POOL} --json "$WORK/bench_env_$b.json"
+          ${ENV_POOL:+--pool $ENV_POOL} ${ENV_MAX_CONTACTS:+--max-contacts $ENV_MAX_CONTACTS} --json "$WORK/bench_env_$b.json"
       done ;;
     bench-physics)
       for b in ${PHYS_BATCHES:-32 256}; do
         stage bench-physics-$b ${PHYS_S:-240} $PY -m experiments.bench --suite physics --batch $b \
           --objects ${ENV_OBJECTS:-7} ${ENV_POOL:+--pool $ENV_POOL} \
-          --variants "${PHYS_VARIANTS:-default;cone_hessian=dense;cone=pyramidal}" --json "$WORK/bench_physics_$b.json"
+          --variants "${PHYS_VARIANTS:-default;max_contacts=128;max_contacts=64;cone=pyramidal}" --json "$WORK/bench_physics_$b.json"
       done ;;
     bench-train)
       stage bench-train ${TRAIN_S:-300} "${trainer[@]}" $PY -m experiments.bench --suite train --config paper \

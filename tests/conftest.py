@@ -51,3 +51,20 @@ def cube_primitive(cube_scene):
     return data, after, outcome
 
   return jax.jit(run), jax.jit(jax.vmap(run))
+
+
+@pytest.fixture(scope="session")
+def sliding_pair():
+  """(MjModel, SceneLayout, mjx.Model, data): a cube and a plank settled on the table, then the cube (slot 0) given
+  0.4 m/s along x, not yet stepped: contacts resting, sliding and in every zone of the friction cone."""
+  import numpy as np
+
+  cfg = scene.SceneConfig(object_pool=("cube", "plank"))
+  model, layout = scene.build_model(cfg)
+  m = mjx.put_model(model)
+  pos, quat, active = scene.sample_drop_poses(jax.random.PRNGKey(3), cfg, 2)
+  d = scene.set_object_poses(layout, scene.initial_data(model, layout), pos, quat, active)
+  d = jax.jit(lambda d: scene.settle(m, d, 100, layout))(d)
+  slide = np.zeros(model.nv, np.float32)
+  slide[layout.slot_dof_adr[0]] = 0.4
+  return model, layout, m, d.replace(qvel=d.qvel + slide)

@@ -15,6 +15,9 @@ def test_variants_parse_into_scene_settings_and_a_hessian():
   assert physics.parse_variant("default", base) == (base, "blocked")
   cfg, hessian = physics.parse_variant("solver=CG, iterations=3, cone_hessian=dense", base)
   assert (cfg.solver, cfg.iterations, hessian) == ("CG", 3, "dense")
+  capped = physics.parse_variant("max_contacts=64,max_geom_pairs=8", base)[0]
+  assert (capped.max_contacts, capped.max_geom_pairs) == (64, 8)
+  assert physics.parse_variant("max_object_speed=none", base)[0].max_object_speed is None
 
 
 @pytest.mark.parametrize("variant, message", [
@@ -23,6 +26,7 @@ def test_variants_parse_into_scene_settings_and_a_hessian():
     ("cone_hessian=sparse", "cone_hessian='sparse'; choose blocked or dense"),
     ("solver=PGS", "SceneConfig.solver must be 'Newton' or 'CG'"),
     ("robot=1", "robot is not a number or a string setting"),
+    ("max_contacts=0", "SceneConfig.max_contacts must be an integer >= 1 or None"),
 ])
 def test_bad_variants_fail_before_compiling_with_the_setting_named(variant, message, capsys):
   assert bench.main(["--suite", "physics", "--variants", f"default;{variant}"]) == 2

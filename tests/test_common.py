@@ -56,6 +56,9 @@ def test_progress_line_names_the_run_state_and_marks_the_compiling_chunk():
   assert "grasp 0.50  target 0.25  push/grasp 0.25/0.75  physics failures 1" in line
   assert line.endswith("(rate and ETA include the compile)")
   assert "compile" not in progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "physics_failures": np.zeros(2)})
+  assert "contact cap" not in line
+  capped = progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "contacts_saturated": np.array([2.0, 1.0])})
+  assert "contact cap reached 3 times (raise train.env.scene.max_contacts)" in capped
   assert format_eta(-5) == "0:00:00"
 
 

@@ -9,25 +9,16 @@ from mujoco.mjx._src import solver
 
 import mjx_grasp  # noqa: F401  (installs the blocked Hessian)
 from mjx_grasp import mjx_solver
-from mjx_grasp.push_grasp import scene
 
 pytestmark = pytest.mark.skipif(mjx_solver._original is None,
                                 reason="this MJX has no dense cone Hessian to replace")
 
 
 @pytest.fixture(scope="module")
-def sliding_scene():
+def sliding_scene(sliding_pair):
   """Two objects settled on the table, then one of them sliding: contacts in every zone of the cone."""
-  cfg = scene.SceneConfig(object_pool=("cube", "plank"))
-  model, layout = scene.build_model(cfg)
-  m = mjx.put_model(model)
-  pos, quat, active = scene.sample_drop_poses(jax.random.PRNGKey(3), cfg, 2)
-  d = scene.set_object_poses(layout, scene.initial_data(model, layout), pos, quat, active)
-  d = jax.jit(lambda d: scene.settle(m, d, 100, layout))(d)
-  slide = np.zeros(model.nv, np.float32)
-  slide[layout.slot_dof_adr[0]] = 0.4  # slot 0 slides along x at 0.4 m/s
-  d = jax.jit(lambda d: mjx.forward(m, d))(d.replace(qvel=d.qvel + slide))
-  return m, d
+  _, _, m, d = sliding_pair
+  return m, jax.jit(lambda d: mjx.forward(m, d))(d)
 
 
 def test_importing_the_library_installs_it():

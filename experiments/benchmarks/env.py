@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--seed", type=int, default=0)
   parser.add_argument("--pool", default=None,
                       help="comma-separated object pool (default: one slot per shape of the block set)")
+  parser.add_argument("--max-contacts", type=int, default=None,
+                      help="keep the N deepest contacts per step (SceneConfig.max_contacts; default: all; the paper "
+                           "configs keep 128)")
 
 
 def _best_time(fn, *args, repeats: int) -> float:
@@ -52,8 +55,8 @@ def scene_config(args) -> scene.SceneConfig:
   """The scene of ``--pool``, after checking ``--batch`` and ``--objects`` (this suite's and the physics suite's)."""
   if args.batch < 1:
     raise ValueError(f"--batch must be >= 1, got {args.batch}")
-  cfg = (scene.SceneConfig() if args.pool is None
-         else scene.SceneConfig(object_pool=tuple(args.pool.split(","))))
+  pool = {} if args.pool is None else {"object_pool": tuple(args.pool.split(","))}
+  cfg = scene.SceneConfig(**pool, max_contacts=getattr(args, "max_contacts", None))  # SceneConfig checks the cap
   if not 0 <= args.objects <= len(cfg.object_pool):
     raise ValueError(f"--objects must be in [0, {len(cfg.object_pool)}] (the "
                      f"pool size), got {args.objects}")
@@ -86,7 +89,7 @@ def run(args) -> dict:
     data = steps(data)
   data = jax.block_until_ready(data)
   result = {"batch": b, "objects": args.objects,
-            "pool": list(cfg.object_pool),
+            "pool": list(cfg.object_pool), "max_contacts": cfg.max_contacts,
             "settle_seconds_incl_compile": time.perf_counter() - t0}
   print(f"settled {b} scenes in {result['settle_seconds_incl_compile']:.1f} s "
         "(incl. compile)", flush=True)

@@ -4,7 +4,8 @@ On an H100 (2026-12-22, README) a batched physics step of the 7-object scene cos
 256: ~1,300-1,400 scene steps/s whatever the batch, the speed of the 2-core CPU. This suite splits one step
 into MJX's stages and times each on its own, for each of several physics settings (``--variants``), so that one
 device call says which stage scales with the batch and whether another solver, cone or cone Hessian
-(``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) changes it:
+(``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) or contact cap (``max_contacts=64``: MJX keeps the
+deepest 64 contacts, the constraint and solver stages shrink; ``max_geom_pairs``: its broad phase) changes it:
 
   smooth      kinematics, centres of mass, composite inertia, mass-matrix factorisation
   collision   every candidate geom pair's contacts (MJX computes all of them, near or not)
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import typing
 
 import jax
 import mujoco
@@ -55,8 +57,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 HESSIANS = ("blocked", "dense")
 
 
+def _field_kinds() -> dict[str, tuple[type, bool]]:
+  """SceneConfig field -> (its value type, whether it may be None), from the annotations (``int | None``: int)."""
+  kinds = {}
+  for name, hint in typing.get_type_hints(scene.SceneConfig).items():
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    optional = type(None) in typing.get_args(hint)
+    kinds[name] = (args[0] if optional and len(args) == 1 else hint, optional)
+  return kinds
+
+
 def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig, str]:
-  """'default' or 'key=value,key=value' applied to ``base``: SceneConfig fields of type int, float or str, and
+  """'default' or 'key=value,key=value' applied to ``base``: SceneConfig fields of type int, float or str (``none``
+  for one that may be None, e.g. max_contacts=none), and
   ``cone_hessian`` (blocked, the library's, or dense, MJX's own; `mjx_grasp.mjx_solver`). Returns (config, hessian)."""
   text = text.strip()
   if text in ("", "default"):
@@ -73,9 +86,12 @@ def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig
     if not sep or key not in fields:
       raise ValueError(f"--variants: {item!r} is not KEY=VALUE with KEY a SceneConfig field or cone_hessian "
                        f"(e.g. solver=CG, cone=pyramidal, iterations=2, cone_hessian=dense)")
-    kind = type(getattr(base, key))
+    kind, optional = _field_kinds()[key]
     if kind not in (int, float, str):
       raise ValueError(f"--variants: {key} is not a number or a string setting; set it in a config instead")
+    if optional and value.lower() == "none":
+      changes[key] = None
+      continue
     try:
       changes[key] = kind(value)
     except ValueError:
@@ -125,6 +141,9 @@ def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   touching = np.asarray(impl.contact.dist < 0).sum(axis=-1)  # (b,); zeros where the model has no contacts
   out = {"cone_hessian": "blocked" if mjx_solver.installed() else "dense", "ncon": int(impl.contact.dist.shape[-1]),
          "nefc": int(impl.efc_J.shape[-2]), "nv": int(model.nv), "contacts_touching_mean": float(np.mean(touching)),
+         "contacts_touching_max": int(touching.max(initial=0)),
+         # scenes whose contact slots all touch (scene.contacts_saturated): a max_contacts cap too low for them
+         "saturated_scenes": int(np.asarray(jax.vmap(scene.contacts_saturated)(data)).sum()),
          "ms_per_batched_step": {}}
   stages = _stage_functions(m)
   stages["rollout"] = lambda d: jax.lax.scan(lambda c, _: (mjx.step(m, c), None), d, None, length=args.reps)[0]
@@ -152,6 +171,8 @@ def run(args) -> dict:
     finally:  # the default back
       mjx_solver.install_default()
     print(f"[physics] {text}: {r['scene_steps_per_s']:,.0f} scene steps/s; ncon {r['ncon']} "
-          f"({r['contacts_touching_mean']:.1f} touching), nefc {r['nefc']}", flush=True)
+          f"({r['contacts_touching_mean']:.1f} touching, at most {r['contacts_touching_max']}), nefc {r['nefc']}"
+          + (f"; every contact slot touching in {r['saturated_scenes']} scenes: raise max_contacts"
+             if r["saturated_scenes"] else ""), flush=True)
     result["variants"][text] = r
   return result

@@ -745,6 +745,8 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
           "num_objects": num_objects_at(phases, t + 1).astype(jnp.float32),
           "physics_ok": jnp.all(physics_ok).astype(jnp.float32),
           "physics_failures": jnp.sum((~physics_ok).astype(jnp.float32)),
+          # Scenes whose primitive ran out of contact slots (a world without the flag reports 0).
+          "contacts_saturated": jnp.sum(jnp.asarray(info.get("contacts_saturated", 0.0), jnp.float32)),
       }
       grasp = jnp.asarray(info["grasp"], jnp.float32)
       push = jnp.asarray(info["push"], jnp.float32)

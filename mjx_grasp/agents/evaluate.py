@@ -97,7 +97,8 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     ``success``, ``num_actions`` (actions taken), ``success_action`` (the
     action that grasped the target, 0 if none), ``grasps``,
     ``grasp_successes``, ``pushes``, ``physics_ok``, ``end_reason`` (an index
-    into ``END_REASONS``), and ``first_push_q`` / ``first_grasp_q``: the best
+    into ``END_REASONS``), ``contacts_saturated`` (actions that ran out of
+    contact slots: `scene.SceneConfig.max_contacts` too low for them), and ``first_push_q`` / ``first_grasp_q``: the best
     value of each map on the trial's first observation, which says how far the
     greedy choice is from the other primitive (the push map is read for a
     grasping-only policy too, though it never acts on it).
@@ -126,7 +127,7 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
                   num_actions=zeros_f, success_action=zeros_f, grasps=zeros_f,
                   grasp_successes=zeros_f, pushes=zeros_f,
                   physics_ok=jnp.ones((b,), bool), end_reason=ends(state),
-                  first_push_q=zeros_f, first_grasp_q=zeros_f,
+                  first_push_q=zeros_f, first_grasp_q=zeros_f, contacts_saturated=zeros_f,
                   recent=repeats.init(b, repeats.memory_for(env)))
 
     best = lambda q: q.reshape(b, -1).max(-1).astype(jnp.float32)  # noqa: E731
@@ -161,6 +162,7 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
           pushes=carry["pushes"] + livef * info["push"],
           physics_ok=carry["physics_ok"] & (~live | info["physics_ok"]),
           end_reason=jnp.where(live, ends(stepped), carry["end_reason"]),
+          contacts_saturated=carry["contacts_saturated"] + livef * info.get("contacts_saturated", 0.0),
           recent=repeats.remember(carry["recent"], action, info, stepped.done),
           first_push_q=jnp.where(t == 0, best(q_push), carry["first_push_q"]),
           first_grasp_q=jnp.where(t == 0, best(q_grasp), carry["first_grasp_q"]),
@@ -169,7 +171,8 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
 
     final, _ = jax.lax.scan(body, carry0, jnp.arange(cfg.max_actions))
     keys_out = ("success", "num_actions", "success_action", "grasps",
-                "grasp_successes", "pushes", "physics_ok", "end_reason", "first_push_q", "first_grasp_q")
+                "grasp_successes", "pushes", "physics_ok", "end_reason", "first_push_q", "first_grasp_q",
+                "contacts_saturated")
     return {k: final[k].reshape(s, trials) for k in keys_out}
 
   return evaluate
@@ -200,6 +203,8 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
   for name in ("first_grasp_q", "first_push_q"):  # mean best value of each map on the first observations
     if name in results:
       out[name] = float(np.asarray(results[name], float).mean()) if n else None
+  if "contacts_saturated" in results:  # actions whose physics ran out of contact slots (0 unless capped too low)
+    out["contacts_saturated"] = int(np.asarray(results["contacts_saturated"]).sum())
   if "end_reason" in results:  # fraction of the trials that ended for each reason (``END_REASONS``)
     reasons = np.asarray(results["end_reason"]).ravel()
     out["ends"] = {name: float((reasons == code).mean()) if n else 0.0 for code, name in enumerate(END_REASONS)}

@@ -53,7 +53,9 @@ PALETTE = np.array([
 
 INFO_FLAGS = ("grasp_success", "target_grasped", "push", "grasp",
               "scene_changed", "push_touched_target", "margin_increased",
-              "grasp_on_target", "non_target_grasped", "target_lost", "truncated")
+              "grasp_on_target", "non_target_grasped", "target_lost", "truncated",
+              # every contact slot touched at some physics step: `scene.SceneConfig.max_contacts` is too low
+              "contacts_saturated")
 
 
 @flax.struct.dataclass
@@ -283,6 +285,7 @@ class PushGraspEnv:
     zero = jnp.float32(0.0)
     info = {k: zero for k in INFO_FLAGS}
     info.update(physics_ok=ok, num_actions=jnp.int32(0),
+                contacts_saturated=jnp.asarray(scene_lib.contacts_saturated(data), jnp.float32),
                 episode_return=zero, no_change_count=jnp.int32(0))
     return EnvState(
         data=data, obs=obs, active=active, target_slot=target,
@@ -397,6 +400,7 @@ class PushGraspEnv:
         grasp_success=jnp.asarray(outcome.grasp_success & physics_ok, jnp.float32),
         target_lost=jnp.asarray(target_lost, jnp.float32),
         truncated=jnp.asarray(truncated, jnp.float32),
+        contacts_saturated=jnp.asarray(outcome.contacts_saturated, jnp.float32),
         physics_ok=physics_ok, num_actions=num_actions,
         episode_return=episode_return, no_change_count=no_change)
     return EnvState(

@@ -152,6 +152,9 @@ class PrimitiveOutcome:
       quality.
     ik_ok: every waypoint of the path had an IK solution.
     physics_ok: the state stayed finite.
+    contacts_saturated: at some physics step every contact slot held a
+      touching contact (`scene.contacts_saturated`): with
+      `scene.SceneConfig.max_contacts` too low, touching contacts were dropped.
   """
 
   grasp_success: jax.Array
@@ -163,6 +166,7 @@ class PrimitiveOutcome:
   tool_error: jax.Array
   ik_ok: jax.Array
   physics_ok: jax.Array
+  contacts_saturated: jax.Array
 
 
 def _smooth(s):
@@ -294,7 +298,7 @@ def execute_recorded(mjx_model: mjx.Model, layout: scene.SceneLayout,
     return ik.forward_kinematics(q, layout.tool_length)[2, 3] + base[2]
 
   def body(carry, t):
-    d, q_prev, ok_all = carry
+    d, q_prev, ok_all, saturated = carry
     point, finger_cmd = target(t + 1.0)
     # Never command the tool more than max_press_depth below where it is:
     # where the path is blocked, the arm presses gently instead of hard.
@@ -307,11 +311,11 @@ def execute_recorded(mjx_model: mjx.Model, layout: scene.SceneLayout,
     d = mjx.step(mjx_model, d.replace(ctrl=ctrl))
     d = scene.limit_velocities(layout, d)
     trace = None if record is None else record(d, point)
-    return (d, q_des, ok_all & ok), trace
+    return (d, q_des, ok_all & ok, saturated | scene.contacts_saturated(d)), trace
 
   steps = jnp.arange(cfg.num_steps, dtype=jnp.float32)
-  (data, _, ik_ok), trace = jax.lax.scan(body, (data, q_start, ok_start),
-                                         steps)
+  (data, _, ik_ok, saturated), trace = jax.lax.scan(
+      body, (data, q_start, ok_start, jnp.bool_(False)), steps)
 
   pos1, _ = scene.object_poses(layout, data)
   rise = pos1[:, 2] - pos0[:, 2]
@@ -336,6 +340,7 @@ def execute_recorded(mjx_model: mjx.Model, layout: scene.SceneLayout,
       tool_error=tool_error,
       ik_ok=ik_ok,
       physics_ok=physics_ok,
+      contacts_saturated=saturated,
   )
   if cfg.return_home:
     data = scene.park_object(layout, data,

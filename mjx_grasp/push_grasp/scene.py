@@ -71,6 +71,19 @@ class SceneConfig:
       empty grasp, bounce between them with growing amplitude until the state
       goes NaN. At 1 m/s the 0.05 m stroke takes ~0.06 s (estimated) of the
       0.1 s close segment.
+    max_contacts: keep at most this many contacts per physics step, the
+      deepest (MJX's ``max_contact_points``; None: every candidate's). MJX
+      emits a fixed number per candidate geom pair, touching or not (4 per
+      box pair: 416 in the full block set's scene, of which ~20 touch after
+      settling, measured), and the solver works on all of them, so the cap
+      shrinks its matrices. Contacts that do not touch carry no force (margin
+      0), so the physics is unchanged while fewer than ``max_contacts`` touch;
+      `contacts_saturated` says when that fails.
+    max_geom_pairs: run the narrow phase on at most this many candidate pairs
+      per collision function, those whose bounding spheres are nearest (MJX's
+      ``max_geom_pairs``, its only broad phase; None: all). Exact while no more
+      pairs have overlapping bounding spheres; a cap that is too low lets
+      objects pass through each other, unseen by `contacts_saturated`.
   """
 
   workspace_size: float = 0.448
@@ -93,6 +106,8 @@ class SceneConfig:
   max_object_angular_speed: float | None = 50.0
   max_object_speed: float | None = 5.0
   max_finger_speed: float | None = 1.0
+  max_contacts: int | None = None
+  max_geom_pairs: int | None = None
 
   def __post_init__(self):
     if not self.workspace_size > 0:
@@ -124,6 +139,12 @@ class SceneConfig:
       number = isinstance(cap, (int, float)) and not isinstance(cap, bool)
       if cap is not None and not (number and cap > 0):
         raise ValueError(f"SceneConfig.{name} must be a number > 0 or None "
+                         f"(no cap), got {cap!r}")
+    for name in ("max_contacts", "max_geom_pairs"):
+      cap = getattr(self, name)
+      whole = isinstance(cap, int) and not isinstance(cap, bool)
+      if cap is not None and not (whole and cap >= 1):
+        raise ValueError(f"SceneConfig.{name} must be an integer >= 1 or None "
                          f"(no cap), got {cap!r}")
 
 
@@ -226,6 +247,13 @@ _HOME_TOOL_OFFSET = (0.12, 0.0, 0.45)
 REFERENCE_QPOS = (0.2, -1.8, -1.9, -1.0, 1.5708, 0.0)
 
 
+def _contact_caps_xml(cfg: SceneConfig) -> str:
+  """MJX's contact caps as the custom numerics it reads (native MuJoCo ignores them)."""
+  caps = {"max_contact_points": cfg.max_contacts, "max_geom_pairs": cfg.max_geom_pairs}
+  numerics = "".join(f'\n    <numeric name="{k}" data="{v}"/>' for k, v in caps.items() if v is not None)
+  return f"\n  <custom>{numerics}\n  </custom>" if numerics else ""
+
+
 def _model_xml(cfg: SceneConfig, park_pos, park_quat) -> str:
   assets, bodies = [], []
   meshes_done = set()
@@ -264,7 +292,7 @@ def _model_xml(cfg: SceneConfig, park_pos, park_quat) -> str:
           impratio="{cfg.impratio}" solver="{cfg.solver}" iterations="{cfg.iterations}"
           ls_iterations="{cfg.ls_iterations}"/>
   <default>{robot.robot_default_xml(rc)}
-  </default>
+  </default>{_contact_caps_xml(cfg)}
   <asset>
     <material name="table_mat" rgba="0.45 0.45 0.45 1"/>
     <material name="object_mat" rgba="0.8 0.3 0.2 1"/>
@@ -479,6 +507,20 @@ def limit_velocities(layout: SceneLayout | None, data: mjx.Data
     cap = float(layout.max_finger_speed)
     qvel = qvel.at[fin].set(jnp.clip(qvel[fin], -cap, cap))
   return data.replace(qvel=qvel)
+
+
+def contacts_saturated(data: mjx.Data) -> jax.Array:
+  """True where every contact slot of ``data``'s last step holds a touching contact (one scene; vmap for batches).
+
+  With `SceneConfig.max_contacts` set, MJX keeps the deepest contacts and drops the rest; while some kept ones do
+  not touch, no touching one was dropped and the physics is the uncapped one. When all of them touch, some
+  touching contacts may have gone, and objects may sink into each other: raise the cap. Without a cap this
+  is False unless every candidate contact touches.
+  """
+  dist = data._impl.contact.dist  # MJX 3.x keeps contacts in its private implementation data
+  if dist.shape[-1] == 0:
+    return jnp.bool_(False)
+  return jnp.all(dist < 0)
 
 
 def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int,
