@@ -85,7 +85,7 @@ def progress_line(label: str, iteration: int, total: int, rate: float, eta_s: fl
           f"loss {mean['loss']:.4f}  eps {mean['epsilon']:.3f}  grasp {mean['grasp_success']:.2f}  "
           f"target {mean['target_success']:.2f}  push/grasp {mean['push_ratio']:.2f}/{1 - mean['push_ratio']:.2f}"
           + (f"  physics failures {failures}" if failures else "")
-          + (f"  contact cap reached {saturated} times (raise train.env.scene.max_contacts)" if saturated else "")
+          + (f"  contact cap reached in {saturated} actions (raise train.env.scene.max_contacts)" if saturated else "")
           + ("  (rate and ETA include the compile)" if includes_compile else ""))
 
 

@@ -58,7 +58,7 @@ def test_progress_line_names_the_run_state_and_marks_the_compiling_chunk():
   assert "compile" not in progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "physics_failures": np.zeros(2)})
   assert "contact cap" not in line
   capped = progress_line("train", 30, 100, 12.5, 0.0, {**metrics, "contacts_saturated": np.array([2.0, 1.0])})
-  assert "contact cap reached 3 times (raise train.env.scene.max_contacts)" in capped
+  assert "contact cap reached in 3 actions (raise train.env.scene.max_contacts)" in capped
   assert format_eta(-5) == "0:00:00"
 
 
