@@ -98,8 +98,9 @@ def make_scenario_evaluator(env: Any, q_maps: Callable, cfg: EvalConfig
     action that grasped the target, 0 if none), ``grasps``,
     ``grasp_successes``, ``pushes``, ``physics_ok``, ``end_reason`` (an index
     into ``END_REASONS``), ``contacts_saturated`` (actions that ran out of
-    contact slots: `scene.SceneConfig.max_contacts` too low for them), and ``first_push_q`` / ``first_grasp_q``: the best
-    value of each map on the trial's first observation, which says how far the
+    contact slots: `scene.SceneConfig.max_contacts` too low for them), and
+    ``first_push_q`` / ``first_grasp_q``: the best value of each map on the
+    trial's first observation, which says how far the
     greedy choice is from the other primitive (the push map is read for a
     grasping-only policy too, though it never acts on it).
   """

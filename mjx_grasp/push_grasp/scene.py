@@ -74,9 +74,10 @@ class SceneConfig:
     max_contacts: keep at most this many contacts per physics step, the
       deepest (MJX's ``max_contact_points``; None: every candidate's). MJX
       emits a fixed number per candidate geom pair, touching or not (4 per
-      box pair: 416 in the full block set's scene, of which ~20 touch after
-      settling, measured), and the solver works on all of them, so the cap
-      shrinks its matrices. Contacts that do not touch carry no force (margin
+      pair here: 176 in the benchmarks' 7-slot scene, of which 10-27 touched
+      once settled and up to 40 in pushes and grasps, measured; 416 in the
+      block set's), and the solver works on all of them, so the cap shrinks
+      its matrices. Contacts that do not touch carry no force (margin
       0), so the physics is unchanged while fewer than ``max_contacts`` touch;
       `contacts_saturated` says when that fails.
     max_geom_pairs: run the narrow phase on at most this many candidate pairs
@@ -517,6 +518,7 @@ def contacts_saturated(data: mjx.Data) -> jax.Array:
   touching contacts may have gone, and objects may sink into each other: raise the cap. Without a cap this
   is False unless every candidate contact touches.
   """
+  # MJX caps each condim's contacts apart; every geom of this world has condim 3, so all of them are one group.
   dist = data._impl.contact.dist  # MJX 3.x keeps contacts in its private implementation data
   if dist.shape[-1] == 0:
     return jnp.bool_(False)
