@@ -4,9 +4,10 @@ On an H100 (2026-12-22, README) a batched physics step of the 7-object scene cos
 256 with MJX's own cone Hessian (~1,300-1,400 scene steps/s whatever the batch, the speed of the 2-core CPU), and
 4.8 ms at 256 with the library's (53k steps/s; 112k at 4,096 scenes, still 9x short of the goal). This suite
 splits one step into MJX's stages and times each on its own, for each of several physics settings
-(``--variants``), so that one device call says which stage scales with the batch and whether another solver, cone or cone Hessian
-(``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) or contact cap (``max_contacts=64``: MJX keeps the
-deepest 64 contacts, the constraint and solver stages shrink; ``max_geom_pairs``: its broad phase) changes it:
+(``--variants``), so that one device call says which stage scales with the batch and whether another solver,
+cone or cone Hessian (``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) or contact cap
+(``max_contacts=64``: MJX keeps the deepest 64 contacts, the constraint and solver stages shrink;
+``max_geom_pairs``: its broad phase) changes it:
 
   smooth      kinematics, centres of mass, composite inertia, mass-matrix factorisation
   collision   every candidate geom pair's contacts (MJX computes all of them, near or not)
