@@ -75,6 +75,7 @@ def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
     assert r["ends"]["target grasped"] == r["success_rate"]
     # The maps' best values on the first observation, which the greedy choice compared.
     assert np.isfinite(r["first_grasp_q"]) and np.isfinite(r["first_push_q"])
+    assert r["contacts_saturated"] == 0  # the smoke world keeps every contact
   assert result["device"]["platform"] == "cpu"
   assert (tmp_path / "eval.md").exists() and (tmp_path / "eval.png").exists()
 
@@ -115,6 +116,18 @@ def test_end_reason_names_why_each_episode_ended():
   names = [END_REASONS[int(i)] for i in end_reason(state, max_no_change=10, max_actions=30)]
   assert names == ["action limit", "target grasped", "physics failure", "target left the workspace",
                    "target left the workspace", "no change", "world's episode limit"]
+
+
+def test_summary_counts_the_actions_that_ran_out_of_contact_slots():
+  from mjx_grasp.agents.evaluate import EvalConfig, summarise
+
+  trials = {"success": [[1.0, 0.0]], "success_action": [[2.0, 0.0]], "num_actions": [[2.0, 3.0]],
+            "grasps": [[2.0, 1.0]], "grasp_successes": [[1.0, 0.0]], "pushes": [[0.0, 2.0]],
+            "physics_ok": [[True, True]], "contacts_saturated": [[1.0, 2.0]]}
+  summary = summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
+  assert summary["contacts_saturated"] == 3 and summary["success_rate"] == 0.5
+  del trials["contacts_saturated"]  # results of an evaluator without the count: none reported
+  assert "contacts_saturated" not in summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
 
 
 def test_evaluate_fails_clearly_without_a_run(tmp_path, capsys):
