@@ -57,7 +57,7 @@ def _roll(cap: int | None, start):
 
   def body(d, _):
     d = mjx.step(m, d)
-    return d, (scene.contacts_saturated(d), (d._impl.contact.dist < 0).sum())
+    return d, (scene.contacts_saturated(d), scene.touching_contacts(d))
 
   d, (saturated, touching) = jax.jit(lambda d: jax.lax.scan(body, d, None, length=STEPS))(d)
   return np.asarray(d.qpos), bool(saturated.any()), np.asarray(touching)

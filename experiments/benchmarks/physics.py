@@ -76,7 +76,7 @@ def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig
   text = text.strip()
   if text in ("", "default"):
     return base, "blocked"
-  fields = {f.name for f in dataclasses.fields(scene.SceneConfig)}
+  kinds = _field_kinds()
   changes, hessian = {}, "blocked"
   for item in text.split(","):
     key, sep, value = (part.strip() for part in item.partition("="))
@@ -85,10 +85,10 @@ def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig
         raise ValueError(f"--variants: cone_hessian={value!r}; choose {' or '.join(HESSIANS)}")
       hessian = value
       continue
-    if not sep or key not in fields:
+    if not sep or key not in kinds:
       raise ValueError(f"--variants: {item!r} is not KEY=VALUE with KEY a SceneConfig field or cone_hessian "
                        f"(e.g. solver=CG, cone=pyramidal, iterations=2, cone_hessian=dense)")
-    kind, optional = _field_kinds()[key]
+    kind, optional = kinds[key]
     if kind not in (int, float, str):
       raise ValueError(f"--variants: {key} is not a number or a string setting; set it in a config instead")
     if optional and value.lower() == "none":
@@ -140,7 +140,7 @@ def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   data = jax.block_until_ready(settle(dropped_scenes(cfg, model, layout, args.objects, keys)))
   mjx_solver.install(hessian == "blocked")
   impl = data._impl
-  touching = np.asarray(impl.contact.dist < 0).sum(axis=-1)  # (b,); zeros where the model has no contacts
+  touching = np.asarray(scene.touching_contacts(data))  # (b,)
   out = {"cone_hessian": "blocked" if mjx_solver.installed() else "dense", "ncon": int(impl.contact.dist.shape[-1]),
          "nefc": int(impl.efc_J.shape[-2]), "nv": int(model.nv), "contacts_touching_mean": float(np.mean(touching)),
          "contacts_touching_max": int(touching.max(initial=0)),

@@ -510,6 +510,12 @@ def limit_velocities(layout: SceneLayout | None, data: mjx.Data
   return data.replace(qvel=qvel)
 
 
+def touching_contacts(data: mjx.Data) -> jax.Array:
+  """How many of ``data``'s contact slots hold a touching contact (distance < 0), over the last axis (int32)."""
+  # MJX 3.x keeps contacts in its private implementation data.
+  return (data._impl.contact.dist < 0).sum(axis=-1)
+
+
 def contacts_saturated(data: mjx.Data) -> jax.Array:
   """True where every contact slot of ``data``'s last step holds a touching contact (one scene; vmap for batches).
 
@@ -519,10 +525,8 @@ def contacts_saturated(data: mjx.Data) -> jax.Array:
   is False unless every candidate contact touches.
   """
   # MJX caps each condim's contacts apart; every geom of this world has condim 3, so all of them are one group.
-  dist = data._impl.contact.dist  # MJX 3.x keeps contacts in its private implementation data
-  if dist.shape[-1] == 0:
-    return jnp.bool_(False)
-  return jnp.all(dist < 0)
+  slots = data._impl.contact.dist.shape[-1]
+  return (touching_contacts(data) == slots) & (slots > 0)
 
 
 def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int,

@@ -22,10 +22,6 @@ from experiments.benchmarks.env import dropped_scenes
 from mjx_grasp.push_grasp import objects, primitives, scenarios, scene
 
 
-def touching(d) -> jax.Array:
-  return (d._impl.contact.dist < 0).sum()
-
-
 def main() -> None:
   p = argparse.ArgumentParser()
   p.add_argument("--pool", default="cube,plank,pillar,cylinder,cube,plank,pillar")
@@ -47,7 +43,7 @@ def main() -> None:
   def settle(d):
     def body(d, _):
       d = scene.limit_velocities(layout, mjx.step(m, d))
-      return d, touching(d)
+      return d, scene.touching_contacts(d)
     return jax.lax.scan(body, d, None, length=args.settle_steps)
 
   def act(d, key):
@@ -60,7 +56,7 @@ def main() -> None:
     kind = jax.random.bernoulli(k_kind).astype(jnp.int32)
     angle = jax.random.uniform(k_angle, (), maxval=2 * jnp.pi)
     d, outcome, trace = primitives.execute_recorded(m, layout, pcfg, d, kind, point, angle, None,
-                                                    record=lambda d, _: touching(d))
+                                                    record=lambda d, _: scene.touching_contacts(d))
     return d, (trace, outcome.physics_ok)
 
   keys = jax.random.split(jax.random.PRNGKey(args.seed), args.batch)
