@@ -23,11 +23,15 @@
 #                      scenes, without a contact cap (README); this says where its time goes and what the cap saves
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
-#                      program of its own: on an H100 with the autotuner off, 69 s and 38 s; init compiled in 36 s
-#                      on 2026-12-22 and ran 329 s before the blocked cone Hessian: give it TRAIN_S=560)
+#                      program of its own; on an H200 on 2026-12-22, with the autotuner on: init compiled in 46 s
+#                      and ran 2.2 s, the end-to-end chunk of 5 iterations compiled in 193 s, the network-only one
+#                      in 69 s: TRAIN_SKIP_ENV=1 TRAIN_S=400 fits one call)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
-#                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes
+#                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes.
+#                      COMPILE_RUN=1 also runs each part and times it (on 2026-12-22 the paper-size init ran 278 s
+#                      on an H100 after compiling in 37 s, with the blocked cone Hessian); COMPILE_TAG names the
+#                      stage's log and JSON (bench-compile-TAG), so that two settings in one call keep both
 #   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
 #   eval-paper         its checkpoint on EVAL_SCENARIOS (default the 8 hard scenarios) x 20 trials; EVAL_ONLY_POOL=1
 #                      keeps only the scenarios made of POOL's shapes (copied to $WORK/eval_scenarios), so that the
@@ -54,8 +58,10 @@
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
 # The trainer stages (bench-train, bench-compile, train-paper, eval-paper, reproduce-paper) compile with
-# TRAIN_XLA_FLAGS added to XLA_FLAGS, by default XLA's autotuner off (--xla_gpu_autotune_level=0): a session-6 H200
-# was still timing convolution kernels 4 minutes into the paper-size compile. They share the flags, so train-paper
+# TRAIN_XLA_FLAGS added to XLA_FLAGS, by default none (XLA's convolution autotuner on). Until 2026-12-22 the default
+# was --xla_gpu_autotune_level=0 (a session-6 H200 was still timing kernels 4 minutes into a compile): without the
+# autotuner one acting pass of both ResNet-50s at 256 scenes ran for more than 250 s on an H200 against 0.94 s with
+# it (level 1 or XLA's default, each compiled in 18 s; docs/results/h200_2026-12-22/). They share the flags, so train-paper
 # and eval-paper find bench-train's programs in the compilation cache (the flags are part of its key).
 #
 # The device returns at most 8 files from $OUT, so every stage writes into $WORK and the whole of it (without
@@ -84,8 +90,12 @@ if [ -d .jax_cache ]; then  # carried from an earlier lease (see save-cache)
   echo "compilation cache: $(ls "$JAX_COMPILATION_CACHE_DIR" | wc -l) entries carried in"
 fi
 PY=python3
-TRAIN_XLA_FLAGS=${TRAIN_XLA_FLAGS---xla_gpu_autotune_level=0}
-trainer=(env "XLA_FLAGS=${XLA_FLAGS:-} $TRAIN_XLA_FLAGS")  # a trainer stage's command prefix (`timeout` runs it)
+TRAIN_XLA_FLAGS=${TRAIN_XLA_FLAGS-}
+# A trainer stage's command prefix (`timeout` runs it). No stray space: XLA reads a value not starting with "--" as
+# a file name (TRAIN_XLA_FLAGS= with no XLA_FLAGS made " " and stopped the stage on 2026-12-22).
+trainer_flags="${XLA_FLAGS:-} $TRAIN_XLA_FLAGS"
+trainer_flags=$(echo $trainer_flags)
+trainer=(env "XLA_FLAGS=$trainer_flags")
 POOL=${POOL:-}   # comma list of shapes for the trainer's object pool ('' = the config's, the whole block set)
 # bench-train and train-paper share these overrides and the chunk length, so that train-paper finds bench-train's
 # compiled init and chunk in the compilation cache.
@@ -169,9 +179,10 @@ for s in "$@"; do
         --iters $PAPER_CHUNK --repeats 1 ${TRAIN_SKIP_ENV:+--skip-env-only} ${TRAIN_SKIP_NET:+--skip-network-only} "${train_set[@]}" \
         --json "$WORK/bench_train.json" ;;
     bench-compile)
-      stage bench-compile ${COMPILE_S:-500} "${trainer[@]}" $PY -m experiments.bench --suite compile --config paper \
-        --iters $PAPER_CHUNK ${COMPILE_PARTS:+--parts $COMPILE_PARTS} "${train_set[@]}" \
-        --json "$WORK/bench_compile.json" ;;
+      tag=${COMPILE_TAG:+-$COMPILE_TAG}
+      stage bench-compile$tag ${COMPILE_S:-500} "${trainer[@]}" $PY -m experiments.bench --suite compile --config paper \
+        --iters $PAPER_CHUNK ${COMPILE_PARTS:+--parts $COMPILE_PARTS} ${COMPILE_RUN:+--run} "${train_set[@]}" \
+        --json "$WORK/bench_compile${tag//-/_}.json" ;;
     train-paper)
       # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.
       stage train-paper ${PAPER_S:-420} "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \

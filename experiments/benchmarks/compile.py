@@ -16,6 +16,13 @@ seconds of each as it finishes, so a run stopped at its time limit still says wh
 
 The persistent compilation cache is bypassed (``jax_enable_compilation_cache`` off) so that each figure is a
 compile, not a cache read.
+
+``--run`` also executes each compiled part and prints its first run's seconds (and a second run's, when the first
+took under ``--rerun-below`` s): on an H100 the paper-size init ran for 278-329 s after compiling in 37 s, and
+this says which part runs that long. Each part runs on the outputs of the parts before it where they exist
+(``env_step`` on ``env_reset``'s scenes, the chunks on ``init``'s state, ``q_maps`` on ``network_init``'s
+parameters) and on zeros of the right shapes otherwise (``q_maps`` without a reset: a convolution's time does not
+depend on the pixels).
 """
 
 from __future__ import annotations
@@ -49,6 +56,9 @@ def add_arguments(parser) -> None:
   parser.add_argument("--iters", type=int, default=1, help="iterations per chunk (the scan body compiles once)")
   parser.add_argument("--parts", default=",".join(PARTS), help=f"comma list, in this order, of {', '.join(PARTS)}")
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+  parser.add_argument("--run", action="store_true", help="also run each compiled part and time it")
+  parser.add_argument("--rerun-below", type=float, default=30.0,
+                      help="with --run: time a second run when the first took under this many seconds")
 
 
 def _parts(text: str) -> list[str]:
@@ -63,6 +73,9 @@ def run(args) -> dict:
   import jax
 
   parts = _parts(args.parts)
+  chunks = [p for p in parts if p.endswith("_chunk")]
+  if args.run and chunks and ("init" not in parts or parts.index("init") > parts.index(chunks[0])):
+    raise SystemExit(f"--run: {chunks[0]} runs on init's state; list init before it in --parts")
   cache_was_on = jax.config.jax_enable_compilation_cache
   jax.config.update("jax_enable_compilation_cache", False)
   try:
@@ -110,11 +123,58 @@ def _run(args, parts: list[str]) -> dict:
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network),
             "object_pool": list(cfg.train.env.scene.object_pool), "parts": {}}
   print(f"[bench compile] {cfg.name}: {b} scenes, parts {', '.join(parts)}", flush=True)
+  outputs: dict = {}  # with --run: each part's result, the next parts' inputs
   for name in parts:
     fn, fn_args = programs[name]
-    _, lower_s, compile_s = lower_and_compile(fn, fn_args, f"[bench compile] {name}")
+    compiled, lower_s, compile_s = lower_and_compile(fn, fn_args, f"[bench compile] {name}")
     result["parts"][name] = {"lower_s": lower_s, "compile_s": compile_s}
     print(f"{name}: lower {lower_s:.1f} s, compile {compile_s:.1f} s", flush=True)
+    if args.run:
+      concrete = _concrete_args(name, fn_args, outputs, rng, keys, num_objects, hparams)
+      print(f"[bench compile] {name}: running ...", flush=True)
+      outputs[name], times = _time_runs(compiled, concrete, args.rerun_below)
+      result["parts"][name].update(times)
+      print(f"{name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()), flush=True)
     if args.json:  # a part at a time, so that a run stopped at its time limit keeps what it measured
       write_json_atomic(args.json, {"suite": "compile", "device": device_info(), "partial": True, **result})
   return result
+
+
+def _zeros_like(tree):
+  import jax
+  import jax.numpy as jnp
+
+  return jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), tree)
+
+
+def _concrete_args(name: str, abstract_args: tuple, outputs: dict, rng, keys, num_objects, hparams) -> tuple:
+  """``name``'s arguments as arrays: the earlier parts' outputs where they exist, zeros of the shapes otherwise."""
+  if name == "network_init":
+    return (rng,)
+  if name == "q_maps":
+    variables = outputs.get("network_init")
+    variables = dict(variables) if variables is not None else _zeros_like(abstract_args[0])
+    return (variables, *_zeros_like(abstract_args[1:]))
+  if name == "env_reset":
+    return (keys, num_objects)
+  if name == "env_step":
+    env_state = outputs.get("env_reset", None)
+    env_state = env_state if env_state is not None else _zeros_like(abstract_args[0])
+    return (env_state, _zeros_like(abstract_args[1]), keys, hparams.reward_weights)
+  if name == "init":
+    return (rng, hparams)
+  return (outputs["init"], hparams)  # the chunks (run() checked that init comes first)
+
+
+def _time_runs(compiled, fn_args: tuple, rerun_below: float):
+  """Runs ``compiled`` once (and again when that took under ``rerun_below`` s); returns (output, seconds)."""
+  import jax
+
+  t0 = time.perf_counter()
+  out = jax.block_until_ready(compiled(*fn_args))
+  times = {"first_run_s": time.perf_counter() - t0}
+  if times["first_run_s"] < rerun_below:
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(*fn_args))
+    times["second_run_s"] = time.perf_counter() - t0
+  return out, times
