@@ -24,8 +24,8 @@
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;
 #                      TRAIN_SKIP_ENV / TRAIN_SKIP_NET skip the world-only / network-only parts (each compiles a
 #                      program of its own; on an H200 on 2026-12-22, with the autotuner on: init compiled in 46 s
-#                      and ran 2.2 s, the end-to-end chunk of 5 iterations compiled in 193 s, the network-only one
-#                      in 69 s: TRAIN_SKIP_ENV=1 TRAIN_S=400 fits one call)
+#                      and ran 2.2 s, the end-to-end chunk of 5 iterations compiled and ran once in 193 s, the
+#                      network-only one in 69 s, 367 s in all: TRAIN_SKIP_ENV=1 TRAIN_S=450 fits one call)
 #   bench-compile      where the paper-size trainer's compile time goes: each of its programs compiled on its own,
 #                      cheapest first (COMPILE_PARTS, default all; see experiments/benchmarks/compile.py), with
 #                      train-paper's overrides and compile flags; each part's seconds are printed as it finishes.
@@ -58,9 +58,9 @@
 #                      noise_decay_steps=1e6" (~10 min) or on the CPU, and batch settings with catch-explore instead.
 #
 # The trainer stages (bench-train, bench-compile, train-paper, eval-paper, reproduce-paper) compile with
-# TRAIN_XLA_FLAGS added to XLA_FLAGS, by default none (XLA's convolution autotuner on). Until 2026-12-22 the default
-# was --xla_gpu_autotune_level=0 (a session-6 H200 was still timing kernels 4 minutes into a compile): without the
-# autotuner one acting pass of both ResNet-50s at 256 scenes ran for more than 250 s on an H200 against 0.94 s with
+# TRAIN_XLA_FLAGS added to XLA_FLAGS, by default none (XLA's convolution autotuner on). From 2026-12-16 to 12-22 the
+# default was --xla_gpu_autotune_level=0 (an H200 had still been timing kernels 4 minutes into a compile): without
+# the autotuner one acting pass of both ResNet-50s at 256 scenes ran for more than 215 s on an H200 against 0.94 s with
 # it (level 1 or XLA's default, each compiled in 18 s; docs/results/h200_2026-12-22/). They share the flags, so train-paper
 # and eval-paper find bench-train's programs in the compilation cache (the flags are part of its key).
 #
