@@ -4,7 +4,9 @@
 #   bash experiments/gpu_run.sh STAGE [STAGE ...]     (on the GPU machine, repo root)
 #
 # Stages (each under its own time limit, so one that runs out of time still leaves the others' results):
-#   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16)
+#   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16); NET_ARGS
+#                      adds benchmark arguments (e.g. "--norm batch", "--no-cam", "--skip-train"), NET_TAG names the
+#                      stage's log and JSON (bench-net-TAG), so that variants in one call keep each other's
 #   bench-net-vpg      the same for the vpg_target baseline's network: per primitive a DenseNet-121 on colour + mask
 #                      and one on depth (bf16 unless NET_DTYPE)
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update (more benchmark arguments in CATCH_BENCH_ARGS,
@@ -149,8 +151,10 @@ PYEOF
 for s in "$@"; do
   case $s in
     bench-net)
-      stage bench-net ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
-        --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} --json "$WORK/bench_networks.json" ;;
+      tag=${NET_TAG:+-$NET_TAG}
+      stage bench-net$tag ${NET_S:-200} $PY -m experiments.bench --suite networks --arch resnet50 --resolution 224 \
+        --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-both} ${NET_ARGS:-} \
+        --json "$WORK/bench_networks${tag//-/_}.json" ;;
     bench-net-vpg)
       stage bench-net-vpg ${NET_S:-300} $PY -m experiments.bench --suite networks --arch densenet121 --no-cam \
         --streams colour_depth --resolution 224 --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-bfloat16} \

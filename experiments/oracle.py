@@ -5,7 +5,11 @@ pose perturbation (x, y offset and yaw) are settled by physics, then grasped by
 the scripted grasp primitive at the shape's centre, jaw axis across its narrow
 horizontal side, from the top surface. All trials of a shape run as one
 ``jit(vmap(...))``. Writes
-``{"shapes": {name: {"grasp_success": float, "trials": n, ...}}, "device": ...}``.
+``{"shapes": {name: {"grasp_success": float, "trials": n, ...}}, "overrides": [...], "device": ...}``.
+
+``--set scene.KEY=VALUE`` / ``--set primitives.KEY=VALUE`` change the world's physics or the grasp (any field of
+``SceneConfig`` / ``PrimitiveConfig``), e.g. ``--set scene.timestep=0.004 --set "primitives.grasp_steps=(55, 25, 55,
+15)"``: the check a physics setting should pass before a trainer uses it.
 """
 
 from __future__ import annotations
@@ -116,6 +120,26 @@ def run_oracle(shapes, trials: int, seed: int, settle_steps: int = 60,
   return results
 
 
+def world_configs(overrides: list[str]) -> tuple[scene.SceneConfig, primitives.PrimitiveConfig]:
+  """The oracle's SceneConfig and PrimitiveConfig with ``scene.*`` / ``primitives.*`` overrides applied; any other
+  key, an unknown field or an invalid value raises a ValueError that names it."""
+  from experiments import configs
+
+  parsed = configs.parse_overrides(overrides)
+  for key, _ in parsed:
+    if key.split(".")[0] not in ("scene", "primitives"):
+      raise ValueError(f"--set {key}: the oracle takes scene.FIELD or primitives.FIELD keys "
+                       "(SceneConfig / PrimitiveConfig fields)")
+
+  @dataclasses.dataclass(frozen=True)
+  class World:
+    scene: scene.SceneConfig = scene.SceneConfig()
+    primitives: primitives.PrimitiveConfig = primitives.PrimitiveConfig()
+
+  world = configs.apply_overrides(World(), parsed)
+  return world.scene, world.primitives
+
+
 def main(argv=None) -> int:
   parser = argparse.ArgumentParser(description=__doc__)
   parser.add_argument("--trials", type=int, default=20)
@@ -123,17 +147,23 @@ def main(argv=None) -> int:
   parser.add_argument("--shapes", nargs="*", default=list(objects.SHAPES),
                       help=f"subset of {objects.SHAPES}")
   parser.add_argument("--json", default=None, help="write results here")
+  parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="scene.FIELD=VALUE or primitives.FIELD=VALUE (SceneConfig / PrimitiveConfig)")
   args = parser.parse_args(argv)
   if args.trials < 1:
     parser.error("--trials must be >= 1")
   for s in args.shapes:
     if s not in objects.SHAPES:
       parser.error(f"unknown shape {s!r}; choose from {objects.SHAPES}")
+  try:
+    cfg, pcfg = world_configs(args.overrides)
+  except ValueError as e:
+    parser.error(str(e))
   enable_compilation_cache()  # after the argument checks: a typo should not touch the user's cache settings
-  shapes = run_oracle(args.shapes, args.trials, args.seed)
+  shapes = run_oracle(args.shapes, args.trials, args.seed, cfg=cfg, pcfg=pcfg)
   passed = all(r["grasp_success"] >= TARGET_SUCCESS for r in shapes.values())
   payload = {"shapes": shapes, "target_success": TARGET_SUCCESS,
-             "passed": passed,
+             "passed": passed, "overrides": list(args.overrides),
              "device": device_info()}
   print("PASS" if passed else "FAIL", f"(every shape's grasp success >= {TARGET_SUCCESS})")
   if args.json:

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Timestep probe (CPU, 2 cores): does a 4 ms physics step with every primitive duration halved keep grasps working,
+# and what does one physics step cost? Run from the repo root: bash docs/results/timestep_probe_2026-12-22/probe.sh
+# Commands run one at a time (the CPU has 2 cores). Each writes its JSON + log into this folder.
+set -u
+cd "$(dirname "$0")/../../.."
+D=docs/results/timestep_probe_2026-12-22
+PY=.venv/bin/python
+run() {  # run NAME CMD...: stdout+stderr to NAME.log, exit code and wall time appended
+  local name=$1; shift
+  echo "[probe] $(date -u +%FT%TZ) start $name: $*" | tee -a "$D/probe.log"
+  local t0=$(date +%s)
+  "$@" >"$D/$name.log" 2>&1
+  local rc=$?
+  echo "[probe] $(date -u +%FT%TZ) end $name rc=$rc wall=$(( $(date +%s) - t0 ))s" | tee -a "$D/probe.log"
+}
+step=${1:-all}
+# 1. grasp oracle, baseline (2 ms, default durations) and variant (4 ms, every duration halved)
+if [[ $step == all || $step == base ]]; then
+  run oracle_base $PY -m experiments.oracle --trials 20 --json $D/base.json
+fi
+if [[ $step == all || $step == dt4 ]]; then
+  run oracle_dt4 $PY -m experiments.oracle --trials 20 --set scene.timestep=0.004 \
+    --set "primitives.grasp_steps=(55, 25, 55, 15)" --set "primitives.push_steps=(55, 75, 15, 5)" --json $D/dt4.json
+fi
+# 2. per-step cost, default vs 4 ms
+if [[ $step == all || $step == physics ]]; then
+  run physics $PY -m experiments.bench --suite physics --batch 16 --variants "default;timestep=0.004" --json $D/physics.json
+fi
+# 3. only if the 4 ms variant failed a shape: 3 ms with durations x 2/3 (rounded)
+if [[ $step == dt3 ]]; then
+  run oracle_dt3 $PY -m experiments.oracle --trials 20 --set scene.timestep=0.003 \
+    --set "primitives.grasp_steps=(73, 33, 73, 20)" --set "primitives.push_steps=(73, 100, 20, 7)" --json $D/dt3.json
+fi
