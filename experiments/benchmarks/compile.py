@@ -123,20 +123,24 @@ def _run(args, parts: list[str]) -> dict:
             "heightmap": configs_lib._heightmap_size(cfg.train.env), "network": configs_lib.to_dict(cfg.train.network),
             "object_pool": list(cfg.train.env.scene.object_pool), "parts": {}}
   print(f"[bench compile] {cfg.name}: {b} scenes, parts {', '.join(parts)}", flush=True)
+  def save_partial():  # after each compile and each run, so that a run stopped at its time limit keeps them
+    if args.json:
+      write_json_atomic(args.json, {"suite": "compile", "device": device_info(), "partial": True, **result})
+
   outputs: dict = {}  # with --run: each part's result, the next parts' inputs
   for name in parts:
     fn, fn_args = programs[name]
     compiled, lower_s, compile_s = lower_and_compile(fn, fn_args, f"[bench compile] {name}")
     result["parts"][name] = {"lower_s": lower_s, "compile_s": compile_s}
     print(f"{name}: lower {lower_s:.1f} s, compile {compile_s:.1f} s", flush=True)
+    save_partial()
     if args.run:
       concrete = _concrete_args(name, fn_args, outputs, rng, keys, num_objects, hparams)
       print(f"[bench compile] {name}: running ...", flush=True)
       outputs[name], times = _time_runs(compiled, concrete, args.rerun_below)
       result["parts"][name].update(times)
       print(f"{name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()), flush=True)
-    if args.json:  # a part at a time, so that a run stopped at its time limit keeps what it measured
-      write_json_atomic(args.json, {"suite": "compile", "device": device_info(), "partial": True, **result})
+      save_partial()
   return result
 
 
