@@ -131,6 +131,8 @@ def world_configs(overrides: list[str]) -> tuple[scene.SceneConfig, primitives.P
       raise ValueError(f"--set {key}: the oracle takes scene.FIELD or primitives.FIELD keys "
                        "(SceneConfig / PrimitiveConfig fields)")
 
+  # Not EnvConfig: it also checks the heightmap's and the reward's settings against these (workspace size, push
+  # length), which the oracle does not use, so it would refuse overrides that the oracle's world takes.
   @dataclasses.dataclass(frozen=True)
   class World:
     scene: scene.SceneConfig = scene.SceneConfig()
