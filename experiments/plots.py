@@ -98,8 +98,11 @@ def q_maps(trainer: Any, state: Any, path: str, num_scenes: int = 4) -> str:
       im = axes[i, 2 + j].imshow(q.max(axis=0), origin="lower", cmap="jet", alpha=0.6)
       axes[i, 2 + j].plot([c], [r], "w*", markersize=12)
       theta = 2 * np.pi * k / q.shape[0]
-      axes[i, 2 + j].arrow(c, r, 4 * np.cos(theta), 4 * np.sin(theta), color="white", width=0.3)
-      axes[i, 2 + j].set_title(f"Q {name} (max over rotations), best k={k} q={q.max():.2f}")
+      # The arrow scales with the map: a fixed few pixels vanish at 224 x 224.
+      length, width = 0.06 * q.shape[-1], 0.01 * q.shape[-1]
+      axes[i, 2 + j].arrow(c, r, length * np.cos(theta), length * np.sin(theta), color="white", width=width)
+      # Two lines: one line overran the next panel's title at the paper's figure width.
+      axes[i, 2 + j].set_title(f"Q {name}, max over rotations\nbest k={k}, q={q.max():.2f}", fontsize=10)
       fig.colorbar(im, ax=axes[i, 2 + j], fraction=0.046)
   for ax in axes.ravel():
     ax.set_xticks([])

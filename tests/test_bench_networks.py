@@ -17,7 +17,7 @@ def test_networks_benchmark_reports_inference_and_sgd_figures_with_progress(tmp_
   figures = result["results"]["float32"]
   assert figures["params"] > 0 and figures["init_s"] > 0 and figures["infer_compile_s"] > 0
   assert figures["infer_ms_per_call"] > 0 and figures["inferences_per_s"] > 0
-  assert figures["gflops_per_inference"] > 0  # counted from the lowered program
+  assert figures["gflops_per_inference"] > 0 and figures["flops_source"] == "jaxpr"
   assert figures["sgd_ms_per_step"] > 0 and figures["sgd_batch_scenes"] == 2
   progress = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[bench networks float32]")]
   assert [line.split("] ")[1].split(" ")[0] for line in progress[:4]] == ["tiny", "initialised", "inference", "SGD"]

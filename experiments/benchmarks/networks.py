@@ -5,8 +5,8 @@ Measures, per compute dtype:
 - SGD steps/s: one DQN-like update on a batch of B scenes: forward the executed rotation k and k + R/2 (the grasp
   symmetry label VPG back-propagates) with gradients, Huber loss on the executed pixel only, optax SGD with momentum
   0.9 and weight decay 2e-5 (the paper's optimiser).
-- FLOPs per inference / per step from XLA's cost analysis of the compiled functions, achieved TFLOP/s, and the
-  fraction of the device's peak.
+- FLOPs per inference / per step counted from the jaxpr (convolutions and matrix products; `flops.py` says why not
+  XLA's cost analysis), achieved TFLOP/s, and the fraction of the device's peak.
 
 Peaks used (per dtype, dense, no sparsity): H100 / H200 bfloat16: 800 TFLOP/s (a large bf16 matmul measured on the
 project's H100; the datasheet says 989). float32: 67 TFLOP/s, the H100 SXM non-tensor FP32 peak. XLA's default
@@ -50,26 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="override the device peak (TFLOP/s) used for the fraction, for every dtype")
 
 
-def _flops(lowered: Any, compiled: Any) -> tuple[float | None, str | None]:
-  """Total FLOPs of a jitted program and where they were counted ("lowered" or "compiled").
-
-  From the lowered (pre-optimisation) HLO first: after GPU compilation the convolutions are cuDNN custom calls,
-  which XLA's cost analysis counts as zero (measured on an H100: 12 of the 542 GFLOP of a ResNet-50 Q-map
-  inference), so the compiled count is only a fallback. ``cost_analysis()`` is a dict on new jax, a list of
-  dicts on old.
-  """
-  for source, stage in (("lowered", lowered), ("compiled", compiled)):
-    try:
-      cost = stage.cost_analysis()
-    except Exception:  # some backends / jax versions do not implement it
-      continue
-    if isinstance(cost, (list, tuple)):
-      cost = cost[0] if cost else None
-    if cost and cost.get("flops"):
-      return float(cost["flops"]), source
-  return None, None
-
-
 def _time(fn, args, iters: int, warmup: int) -> float:
   """Seconds per call of `fn(*args)` (outputs blocked on, so asynchronous dispatch is not mistaken for speed)."""
   import jax
@@ -103,6 +83,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   import numpy as np
   import optax
 
+  from experiments.benchmarks.flops import count_flops
   from networks import rotation
   from networks.q_maps import QNetConfig, make_q_network
   from networks.resnet import count_params
@@ -138,19 +119,19 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   infer = infer_lowered.compile()
   result["infer_compile_s"] = round(time.perf_counter() - t0, 2)
   sec = _time(infer, (variables, colour, depth, mask), args.iters, args.warmup)
-  flops, result["flops_source"] = _flops(infer_lowered, infer)
+  # Counted from the jaxpr (see experiments/benchmarks/flops.py for why not XLA's cost analysis).
+  flops, result["flops_source"] = count_flops(net.apply, variables, colour, depth, mask), "jaxpr"
   result["infer_ms_per_call"] = round(sec * 1e3, 3)
   result["inferences_per_s"] = round(b / sec, 2)
   _say(dtype, f"inference compiled in {result['infer_compile_s']:.1f} s: {sec * 1e3:.2f} ms per call, "
               f"{b / sec:,.1f} inferences/s")
-  if flops is not None:
-    result["gflops_per_inference"] = round(flops / b / 1e9, 3)
-    achieved = flops / sec / 1e12
-    result["infer_tflops_per_s"] = round(achieved, 3)
-    if peak:
-      result["infer_fraction_of_peak"] = round(achieved / peak, 4)
-      if dtype == "float32" and args.peak_tflops is None:
-        result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
+  result["gflops_per_inference"] = round(flops / b / 1e9, 3)
+  achieved = flops / sec / 1e12
+  result["infer_tflops_per_s"] = round(achieved, 3)
+  if peak:
+    result["infer_fraction_of_peak"] = round(achieved / peak, 4)
+    if dtype == "float32" and args.peak_tflops is None:
+      result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
 
   # The rotation resampling alone, to show it is cheap next to the trunk.
   from networks.q_maps import normalise_inputs
@@ -192,6 +173,8 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
       return optax.apply_updates(params, updates), batch_stats, opt_state, loss
 
     state = (variables["params"], variables.get("batch_stats"), opt_state)
+    # Counted before the step runs: it donates (deletes) these buffers.
+    flops, result["sgd_flops_source"] = count_flops(sgd_step, *state), "jaxpr"
     t0 = time.perf_counter()
     step_lowered = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state)
     step = step_lowered.compile()
@@ -210,13 +193,11 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     result["sgd_batch_scenes"] = b
     result["sgd_final_loss"] = float(loss)
     _say(dtype, f"{sec * 1e3:.2f} ms per SGD step of {b} scene(s)")
-    flops, result["sgd_flops_source"] = _flops(step_lowered, step)
-    if flops is not None:
-      result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
-      achieved = flops / sec / 1e12
-      result["sgd_tflops_per_s"] = round(achieved, 3)
-      if peak:
-        result["sgd_fraction_of_peak"] = round(achieved / peak, 4)
+    result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
+    achieved = flops / sec / 1e12
+    result["sgd_tflops_per_s"] = round(achieved, 3)
+    if peak:
+      result["sgd_fraction_of_peak"] = round(achieved / peak, 4)
   result["peak_tflops_used"] = peak
   return result
 
