@@ -5,7 +5,8 @@ pose perturbation (x, y offset and yaw) are settled by physics, then grasped by
 the scripted grasp primitive at the shape's centre, jaw axis across its narrow
 horizontal side, from the top surface. All trials of a shape run as one
 ``jit(vmap(...))``. Writes
-``{"shapes": {name: {"grasp_success": float, "trials": n, ...}}, "overrides": [...], "device": ...}``.
+``{"shapes": {name: {"grasp_success": float, "trials": n, ..., "per_trial": {key: [...]}}}, "overrides": [...],
+"device": ...}``. A shape's trials are the same whichever ``--shapes`` subset asks for it.
 
 ``--set scene.KEY=VALUE`` / ``--set primitives.KEY=VALUE`` change the world's physics or the grasp (any field of
 ``SceneConfig`` / ``PrimitiveConfig``), e.g. ``--set scene.timestep=0.004 --set "primitives.grasp_steps=(55, 25, 55,
@@ -83,6 +84,12 @@ def make_trial(shape: str, cfg: scene.SceneConfig, pcfg: primitives.PrimitiveCon
   return model, layout, jax.jit(jax.vmap(trial))
 
 
+def trial_rngs(shape: str, trials: int, seed: int) -> jax.Array:
+  """The trials' random keys: keyed by the shape's index in ``objects.SHAPES``, not by its place in the list asked
+  for, so that ``--shapes cylinder`` repeats the cylinder trials of the full run."""
+  return jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), objects.SHAPES.index(shape)), trials)
+
+
 def run_oracle(shapes, trials: int, seed: int, settle_steps: int = 60,
                xy_range: float = 0.05, yaw_range: float = np.pi / 4,
                cfg: scene.SceneConfig | None = None,
@@ -91,12 +98,11 @@ def run_oracle(shapes, trials: int, seed: int, settle_steps: int = 60,
   base_cfg = cfg or scene.SceneConfig()
   pcfg = pcfg or primitives.PrimitiveConfig()
   results = {}
-  for i, shape in enumerate(shapes):
+  for shape in shapes:
     shape_cfg = dataclasses.replace(base_cfg, object_pool=(shape,))
     _, _, fn = make_trial(shape, shape_cfg, pcfg, settle_steps, xy_range,
                           yaw_range)
-    rngs = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), i),
-                            trials)
+    rngs = trial_rngs(shape, trials, seed)
     t0 = time.perf_counter()
     out = jax.device_get(fn(rngs))
     elapsed = time.perf_counter() - t0
@@ -109,6 +115,8 @@ def run_oracle(shapes, trials: int, seed: int, settle_steps: int = 60,
         "max_tool_error": float(np.max(out["tool_error"])),
         "physics_ok": float(np.mean(out["physics_ok"])),
         "seconds_incl_compile": elapsed,
+        # Each trial's outcome, in trial order, for a probe that compares settings trial by trial.
+        "per_trial": {k: np.asarray(v, float).tolist() for k, v in out.items()},
     }
     if verbose:
       r = results[shape]

@@ -29,3 +29,14 @@ def test_oracle_grasps_a_cube_with_an_override(tmp_path):
   assert result["passed"] and result["overrides"] == ["scene.max_contacts=64"]
   cube = result["shapes"]["cube"]
   assert cube["trials"] == 2 and cube["grasp_success"] == 1.0 and cube["physics_ok"] == 1.0
+  assert cube["per_trial"]["grasp_success"] == [1.0, 1.0] and len(cube["per_trial"]["rise"]) == 2
+
+
+def test_a_shape_draws_the_same_trials_in_any_subset():
+  # Keyed by the shape, not by its place in --shapes: a subset repeats the full run's trials of that shape.
+  cube = oracle.trial_rngs("cube", 3, seed=0)
+  assert (cube == oracle.trial_rngs("cube", 3, seed=0)).all()
+  assert not (cube == oracle.trial_rngs("plank", 3, seed=0)).all()
+  assert not (cube == oracle.trial_rngs("cube", 3, seed=1)).all()
+  with pytest.raises(ValueError):
+    oracle.trial_rngs("sphere", 3, seed=0)
