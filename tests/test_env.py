@@ -56,6 +56,10 @@ def _action(prim, rot, rows, cols):
 def test_config_errors_name_the_field():
   with pytest.raises(ValueError, match="num_objects"):
     env_lib.EnvConfig(num_objects=0)
+  with pytest.raises(ValueError, match="rest_steps"):
+    env_lib.EnvConfig(rest_steps=-1)
+  with pytest.raises(ValueError, match="rest_speed"):
+    env_lib.EnvConfig(rest_speed=0.0)
   with pytest.raises(ValueError, match="workspace"):
     env_lib.EnvConfig(heightmap=HeightmapConfig(workspace_size=0.224))
   assert env_lib.EnvConfig().with_workspace(0.224).heightmap.workspace_size == 0.224
@@ -70,7 +74,11 @@ def test_random_reset_settles_without_nans(small_env):
   assert active.sum(1).tolist() == [2, 2]
   target = np.asarray(state.target_slot)
   assert all(active[i, target[i]] for i in range(2))
-  # Settled objects rest on the table: the depth map peaks at the tallest resting height.
+  # Settled objects are at rest (the reset settles on until nothing moves) and on the table: the depth map peaks
+  # at the tallest resting height.
+  moving = jax.vmap(lambda d, a: scene_lib.objects_moving(env.layout, d, a, env.config.rest_speed,
+                                                         env.config.rest_angular_speed))(state.data, state.active)
+  assert not np.any(np.asarray(moving))
   depth_max = np.asarray(state.obs.depth).max(axis=(1, 2))
   assert np.all(depth_max > 0.02) and np.all(depth_max < 0.06), depth_max
   assert np.all(np.asarray(state.obs.target_mask).sum(axis=(1, 2)) > 0)
@@ -80,6 +88,30 @@ def test_random_reset_settles_without_nans(small_env):
   for i in range(2):
     others = [s for s in range(env.num_slots) if s != target[i]]
     assert all(not np.allclose(rgb[i, target[i]], rgb[i, s]) for s in others)
+
+
+def test_settle_until_rest_takes_no_steps_at_rest_and_settles_a_drop(small_env):
+  env = small_env[0]
+  pos, quat, _, active, _ = _scene(env, (0.0, -0.1))
+  dropped = np.array(pos)
+  dropped[0, 2] += 0.1  # the cube 10 cm above its resting height, falling after 20 steps (speed is the test)
+
+  def settle_one(p, q, a):
+    data = scene_lib.settle(env.mjx_model, scene_lib.set_object_poses(env.layout, env._data0, p, q, a), 20,
+                            env.layout)
+    return scene_lib.settle_until_rest(env.mjx_model, data, env.layout, a, max_steps=300)
+
+  settle = jax.jit(jax.vmap(settle_one))
+  data, steps = settle(np.stack([pos, dropped]), np.stack([quat, quat]), np.stack([active, active]))
+  # Vmapped, both scenes run the slowest one's blocks, but the resting one counts none and keeps its state.
+  assert int(steps[0]) == 0 and 0 < int(steps[1]) <= 300 and int(steps[1]) % 50 == 0, steps
+  np.testing.assert_allclose(np.asarray(data.qpos[0])[env.layout.slot_pos_index()], pos, atol=1e-3)
+  moving = jax.vmap(lambda d, a: scene_lib.objects_moving(env.layout, d, a, 0.05, 1.0))(data, np.stack([active] * 2))
+  assert not np.any(np.asarray(moving))
+  cube_z = np.asarray(data.qpos[1])[env.layout.slot_pos_index()][0, 2]
+  assert abs(cube_z - 0.025) < 2e-3, cube_z  # fell and came to rest on the table
+  with pytest.raises(ValueError, match="block_steps"):
+    scene_lib.settle_until_rest(env.mjx_model, env._data0, env.layout, active, max_steps=100, block_steps=0)
 
 
 def test_grasp_on_target_succeeds_and_ends_episode(small_env):

@@ -81,7 +81,15 @@ class EnvConfig:
     max_actions: actions per episode before it ends.
     max_no_change: consecutive actions that change nothing before a reset
       (VPG: 10).
-    settle_steps: physics steps that let dropped objects come to rest.
+    settle_steps: fixed physics steps that let dropped objects fall into a pile.
+    rest_steps: after those, at most this many more steps, in blocks of
+      ``rest_block_steps``, while an object over the workspace moves faster
+      than ``rest_speed`` (m/s) or ``rest_angular_speed`` (rad/s)
+      (`scene.settle_until_rest`; 0: off). The 7-object drop piles were at
+      rest in 4 of 32 scenes after the 300 fixed steps, in 31 of 32 with
+      this (docs/results/reset_rest_fix_2026-12-24). Vmapped, the batch
+      runs to its slowest scene: a large batch's reset costs settle_steps +
+      rest_steps physics steps.
     num_objects: objects of a default reset (training phases override it).
     push_surface_margin: pushes start above the highest point within this
       distance (m) of the chosen pixel (about the closed fingers' half width),
@@ -104,6 +112,10 @@ class EnvConfig:
   max_actions: int = 30
   max_no_change: int = 10
   settle_steps: int = 300
+  rest_steps: int = 600
+  rest_block_steps: int = 50
+  rest_speed: float = 0.05
+  rest_angular_speed: float = 1.0
   num_objects: int = 7
   push_surface_margin: float = 0.01
   scenario_dir: str = ""
@@ -135,6 +147,12 @@ class EnvConfig:
                        f"scenario_dir), got {self.scenario_fraction!r}")
     if self.settle_steps < 0:
       raise ValueError(f"EnvConfig.settle_steps must be >= 0, got {self.settle_steps}")
+    if self.rest_steps < 0 or self.rest_block_steps < 1:
+      raise ValueError(f"EnvConfig.rest_steps must be >= 0 and rest_block_steps >= 1, got {self.rest_steps} "
+                       f"and {self.rest_block_steps}")
+    if not (self.rest_speed > 0 and self.rest_angular_speed > 0):
+      raise ValueError(f"EnvConfig.rest_speed and rest_angular_speed must be > 0, got {self.rest_speed} and "
+                       f"{self.rest_angular_speed}")
     if not 1 <= self.num_objects <= len(self.scene.object_pool):
       raise ValueError(
           f"EnvConfig.num_objects={self.num_objects} must be in [1, "
@@ -275,7 +293,11 @@ class PushGraspEnv:
 
   def _start(self, pos, quat, slot_rgb, active, target) -> EnvState:
     data = scene_lib.set_object_poses(self.layout, self._data0, pos, quat, active)
-    data = scene_lib.settle(self.mjx_model, data, self.config.settle_steps, self.layout)
+    cfg = self.config
+    data = scene_lib.settle(self.mjx_model, data, cfg.settle_steps, self.layout)
+    if cfg.rest_steps:
+      data, _ = scene_lib.settle_until_rest(self.mjx_model, data, self.layout, active, cfg.rest_steps,
+                                            cfg.rest_block_steps, cfg.rest_speed, cfg.rest_angular_speed)
     data, active = self._park_outside(data, active)
     obs = self.render(data, slot_rgb, active, target)
     ok = _finite(data)

@@ -546,6 +546,44 @@ def settle(mjx_model: mjx.Model, data: mjx.Data, num_steps: int,
   return data
 
 
+def objects_moving(layout: SceneLayout, data: mjx.Data, active: jax.Array, max_speed: float,
+                   max_angular_speed: float) -> jax.Array:
+  """True where an ``active`` object still over the workspace moves faster than ``max_speed`` (m/s) or
+  ``max_angular_speed`` (rad/s); one scene (vmap for batches). NaN speeds count as not moving."""
+  v = data.qvel[layout.slot_dof_index()]
+  lin = jnp.linalg.norm(v[:, :3], axis=-1)
+  ang = jnp.linalg.norm(v[:, 3:], axis=-1)
+  live = jnp.asarray(active, bool) & object_active(layout, data)
+  return jnp.any(live & ((lin > max_speed) | (ang > max_angular_speed)))
+
+
+def settle_until_rest(mjx_model: mjx.Model, data: mjx.Data, layout: SceneLayout, active: jax.Array,
+                      max_steps: int, block_steps: int = 50, max_speed: float = 0.05,
+                      max_angular_speed: float = 1.0) -> tuple[mjx.Data, jax.Array]:
+  """Steps `settle` ``block_steps`` at a time while `objects_moving`, at most ``max_steps`` steps in all.
+
+  A `lax.while_loop`: vmapped, every scene runs as many blocks as the slowest one (a scene already at rest keeps
+  its state; only the cost is shared), so in a large batch a reset usually costs the full ``max_steps``.
+  Objects that leave the workspace meanwhile no longer count (the caller parks them).
+
+  Returns:
+    (data, the steps taken, int32).
+  """
+  if int(block_steps) < 1 or int(max_steps) < 0:
+    raise ValueError(f"settle_until_rest: block_steps must be >= 1 and max_steps >= 0, got {block_steps}, "
+                     f"{max_steps}")
+
+  def cond(carry):
+    d, n = carry
+    return (n < max_steps) & objects_moving(layout, d, active, max_speed, max_angular_speed)
+
+  def body(carry):
+    d, n = carry
+    return settle(mjx_model, d, block_steps, layout), n + block_steps
+
+  return jax.lax.while_loop(cond, body, (data, jnp.int32(0)))
+
+
 def yaw_quat(yaw: jax.Array) -> jax.Array:
   """Quaternion (w, x, y, z) of a rotation by ``yaw`` about world z."""
   half = 0.5 * jnp.asarray(yaw)
