@@ -104,6 +104,17 @@ def failure_warning(label: str, failures: dict[int, str]) -> str:
           "setting saves the offending scene, and stops unless train.stop_on_physics_failure=False tolerates it")
 
 
+def next_chunk_would_overrun(time_limit_s: float | None, t0: float, chunk_s: float | None,
+                             after_s: float = 0.0) -> bool:
+  """True when, at the pace of the last steady chunk (``chunk_s``; None: only the first one has run, its time is
+  mostly compile), one more chunk and ``after_s`` (e.g. the checkpoint write that follows a stop) would end past
+  ``time_limit_s`` seconds counted from ``t0``: the loop stops before it rather than after crossing the budget.
+  None: no limit."""
+  if time_limit_s is None:
+    return False
+  return time.time() - t0 + (chunk_s or 0.0) + after_s >= time_limit_s
+
+
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
                log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
   """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs
@@ -118,9 +129,9 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     trainer: a ``dqn.Trainer``.
     rngs: (runs, 2) keys; hparams: an ``HParams`` pytree whose leaves have a leading runs axis.
     label: the progress lines' prefix.
-    time_limit_s: stop after the first chunk that ends past this many seconds, counted from before init (so
-      compile included; init and one chunk always run). None: run every chunk. (``experiments.train`` counts its
-      limit from after init.)
+    time_limit_s: a wall budget in seconds counted from before init (so compile included): the loop stops before
+      a chunk that, at the last chunk's pace, would end past it (`next_chunk_would_overrun`; init and one chunk
+      always run). None: run every chunk.
 
   Seeds: the vmapped programs are other programs than the unvmapped ones, and seed s of a grid is not bit for bit
   the run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s: the parameter init's rbg draw
@@ -173,8 +184,9 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     rate = runs * per_chunk * scenes / max(dt, 1e-9)
     log(progress_line(label, done, total, rate, (total - done) * dt / per_chunk, metrics, includes_compile=first)
         + (f"  (means over {runs} runs)" if runs > 1 else ""))
-    if time_limit_s is not None and time.time() - t0 >= time_limit_s and done < total:
-      log(f"[{label}] time limit of {time_limit_s:g} s reached at iteration {done}/{total}: stopping here")
+    if done < total and next_chunk_would_overrun(time_limit_s, t0, None if first else dt):
+      log(f"[{label}] time limit of {time_limit_s:g} s: another chunk would pass it, stopping at iteration "
+          f"{done}/{total}")
       break
   states = batched(states)
   wall = time.time() - t_start

@@ -34,7 +34,8 @@
 #                      COMPILE_RUN=1 also runs each part and times it (on 2026-12-22 the paper-size init ran 278 s
 #                      on an H100 after compiling in 37 s, with the blocked cone Hessian); COMPILE_TAG names the
 #                      stage's log and JSON (bench-compile-TAG), so that two settings in one call keep both
-#   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, PAPER_TIME s at most)
+#   train-paper        a paper-config training run (PAPER_ITERS x PAPER_SCENES, pool POOL, stage limit PAPER_S; the
+#                      trainer stops itself, checkpointed, at PAPER_TIME s, compile included, PAPER_S - 90 by default)
 #   eval-paper         its checkpoint on EVAL_SCENARIOS (default the 8 hard scenarios) x 20 trials; EVAL_ONLY_POOL=1
 #                      keeps only the scenarios made of POOL's shapes (copied to $WORK/eval_scenarios), so that the
 #                      evaluator's world compiles the training pool's mesh pairs and not the whole block set's
@@ -188,11 +189,15 @@ for s in "$@"; do
         --iters $PAPER_CHUNK ${COMPILE_PARTS:+--parts $COMPILE_PARTS} ${COMPILE_RUN:+--run} "${train_set[@]}" \
         --json "$WORK/bench_compile${tag//-/_}.json" ;;
     train-paper)
-      # PAPER_TIME: training wall budget (s); the run checkpoints and summarises where it stops.
-      stage train-paper ${PAPER_S:-420} "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \
+      # PAPER_TIME: the trainer's wall budget (s, setup and compile included); it stops before a chunk that would
+      # pass it, checkpoints and summarises. By default PAPER_S - 90: the stop's checkpoint write (its first one,
+      # so of unknown length: the replay is ~2.5 GB), the greedy evaluation and the figures must still fit in the
+      # stage, which is killed at PAPER_S.
+      paper_s=${PAPER_S:-420}
+      stage train-paper $paper_s "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \
         --set train.num_iterations=${PAPER_ITERS:-2500} --set train.iterations_per_chunk=$PAPER_CHUNK \
         --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$PAPER_CHUNK --set q_map_figures=2 \
-        "${train_set[@]}" ${PAPER_TIME:+--time-limit-s $PAPER_TIME} ${PAPER_SET:-} ;;
+        "${train_set[@]}" --time-limit-s ${PAPER_TIME:-$((paper_s - 90))} ${PAPER_SET:-} ;;
     eval-paper)
       scen=$(eval_scenarios "${EVAL_SCENARIOS:-experiments/scenarios/hard}" "$WORK/eval_scenarios")
       stage eval-paper ${EVAL_S:-150} "${trainer[@]}" $PY -m experiments.evaluate --checkpoint "$WORK/paper" \

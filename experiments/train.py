@@ -20,7 +20,8 @@ from typing import Any, Callable
 import numpy as np
 
 from experiments import configs as configs_lib
-from experiments.common import CACHE_ENV, device_info, enable_compilation_cache, progress_line, write_json_atomic
+from experiments.common import (CACHE_ENV, device_info, enable_compilation_cache, next_chunk_would_overrun,
+                                progress_line, write_json_atomic)
 
 CHECKPOINTS = "checkpoints"
 METRICS = "metrics.jsonl"
@@ -81,9 +82,12 @@ def run(
     env, network: optional world / Q-network objects (default: built from cfg).
     log: where progress lines go.
     on_chunk: called with the iteration after every chunk (after its checkpoint).
-    time_limit_s: wall-clock budget of this process's training loop: after the chunk that crosses it the run
-      checkpoints and writes its summary as if finished (``summary["stopped_early"]``); the same command resumes.
+    time_limit_s: wall-clock budget of this call in seconds, setup, compile and restore included (what a job
+      slot or a device lease allows): the run stops before a chunk that, at the last chunk's pace and with the
+      last checkpoint write's time, would end past it (at least one chunk runs), checkpoints and writes its
+      summary as if finished (``summary["stopped_early"]``); the same command resumes.
   """
+  t_call = time.time()  # the time limit's origin: setup and compile count
   import jax
 
   from mjx_grasp import checkpoint as ckpt
@@ -135,6 +139,7 @@ def run(
   start_iteration = int(state.iteration)
   t_start = time.time()
   first_chunk_s = None
+  save_s = 0.0  # the last checkpoint write's seconds (a paper-size replay takes tens of them)
   with open(metrics_path, "a") as mf:
     while int(state.iteration) < total:
       t0 = time.time()
@@ -169,15 +174,19 @@ def run(
       rate = n * scenes / max(dt, 1e-9)
       eta = (total - iteration) * scenes / max(rate, 1e-9)
       log(progress_line("train", iteration, total, rate, eta, metrics, includes_compile=first))
-      out_of_time = time_limit_s is not None and time.time() - t_start >= time_limit_s and iteration < total
+      # Stop before a chunk that would end (with the checkpoint written after it) past the budget.
+      out_of_time = iteration < total and next_chunk_would_overrun(time_limit_s, t_call, None if first else dt,
+                                                                   after_s=save_s)
       if iteration % cfg.checkpoint_every == 0 or iteration == total or out_of_time:
+        t_save = time.time()
         ckpt.save_checkpoint(ckpt_dir, iteration, state,
                              {"config": cfg.name, "iteration": iteration}, keep=cfg.keep_checkpoints)
+        save_s = time.time() - t_save
       if on_chunk is not None:
         on_chunk(iteration)
       if out_of_time:
-        log(f"[train] time limit of {time_limit_s:.0f} s reached at iteration {iteration}/{total}: checkpointed; "
-            "run the same command again to continue")
+        log(f"[train] time limit of {time_limit_s:.0f} s: another chunk would pass it; stopped at iteration "
+            f"{iteration}/{total}, checkpointed; run the same command again to continue")
         break
   wall = time.time() - t_start
   done_iterations = int(state.iteration)
@@ -260,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                       help="override a config field (dotted path or alias), repeatable")
   parser.add_argument("--time-limit-s", type=float, default=None,
-                      help="stop (checkpointed, summarised) after the chunk that crosses this wall time; rerun resumes")
+                      help="wall budget of the command in seconds, compile included: stops (checkpointed, summarised) before "
+                           "a chunk that would end past it; rerunning resumes")
   args = parser.parse_args(argv)
   cache = enable_compilation_cache()
   if cache:

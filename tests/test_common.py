@@ -1,6 +1,5 @@
-"""The command-line tools' persistent compilation cache: where it goes, how it is turned off, that it is used.
-
-Each case runs in a subprocess: JAX reads its cache settings once per process.
+"""The command-line tools' shared helpers: the persistent compilation cache (where it goes, how it is turned off,
+that it is used; each case in a subprocess, as JAX reads its cache settings once per process) and the time limit.
 """
 
 from __future__ import annotations
@@ -8,6 +7,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -75,3 +75,15 @@ def test_failure_warning_names_only_the_kinds_of_failure_that_occurred():
   both = failure_warning("sweep", {0: loss, 1: physics, 2: loss})
   assert both.index("parameters are lost") < both.index("undone")  # in the order the runs name them, once each
   assert both.count("parameters are lost") == 1
+
+
+def test_a_time_limit_stops_before_the_chunk_that_would_pass_it():
+  from experiments.common import next_chunk_would_overrun
+
+  t0 = time.time() - 5.0  # 5 s spent (setup and compile count)
+  assert not next_chunk_would_overrun(None, t0, 1e9)
+  assert not next_chunk_would_overrun(10.0, t0, 3.0)  # 5 + 3 < 10: one more chunk fits
+  assert next_chunk_would_overrun(10.0, t0, 6.0)  # 5 + 6 > 10
+  assert next_chunk_would_overrun(10.0, t0, 3.0, after_s=3.0)  # with the checkpoint write after it
+  assert not next_chunk_would_overrun(10.0, t0, None)  # only the compile-laden first chunk known: no forecast
+  assert next_chunk_would_overrun(4.0, t0, None)  # already past it
