@@ -308,21 +308,45 @@ def test_object_pose_helpers_round_trip(cube_scene):
 
 
 def test_sample_drop_poses():
+  import dataclasses
+
   cfg = scene.SceneConfig()
-  sample = jax.jit(jax.vmap(lambda k, n: scene.sample_drop_poses(k, cfg, n)))
   keys = jax.random.split(jax.random.PRNGKey(0), 16)
   n = jnp.arange(16) % 8
-  pos, quat, active = map(np.asarray, sample(keys, n))
-  np.testing.assert_array_equal(active.sum(1), np.asarray(n))
-  assert np.all(np.abs(pos[..., :2]) <= cfg.drop_half_extent)
-  np.testing.assert_allclose(np.linalg.norm(quat, axis=-1), 1.0, atol=1e-6)
-  heights = np.array([objects.shape_extents(s)[2] for s in cfg.object_pool])
-  for p, a in zip(pos, active):
-    # Active objects are stacked without vertical overlap.
-    lo, hi = p[a, 2] - heights[a] / 2, p[a, 2] + heights[a] / 2
-    order = np.argsort(lo)
-    assert np.all(lo[order][1:] >= hi[order][:-1] + cfg.drop_gap - 1e-6)
-    assert np.all(lo >= cfg.drop_clearance - 1e-6)
+  extents = np.array([objects.shape_extents(s) for s in cfg.object_pool])
+  heights, radius = extents[:, 2], 0.5 * np.hypot(extents[:, 0], extents[:, 1])
+  tower_tops = []
+  for stack in ("overlapping", "all"):
+    c = dataclasses.replace(cfg, drop_stack=stack)
+    sample = jax.jit(jax.vmap(lambda k, m: scene.sample_drop_poses(k, c, m)))
+    pos, quat, active = map(np.asarray, sample(keys, n))
+    np.testing.assert_array_equal(active.sum(1), np.asarray(n))
+    assert np.all(np.abs(pos[..., :2]) <= cfg.drop_half_extent)
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=-1), 1.0, atol=1e-6)
+    tops = []
+    for p, a in zip(pos, active):
+      lo, hi = p[a, 2] - heights[a] / 2, p[a, 2] + heights[a] / 2
+      assert np.all(lo >= cfg.drop_clearance - 1e-6)
+      if stack == "all":  # one tower: no two overlap vertically
+        order = np.argsort(lo)
+        assert np.all(lo[order][1:] >= hi[order][:-1] + cfg.drop_gap - 1e-6)
+      else:
+        # Two objects whose footprint circles overlap are apart vertically by the gap; every object rests at the
+        # clearance or just above one it overlaps (nothing hangs higher than it must).
+        xy, r = p[a, :2], radius[a]
+        touch = np.linalg.norm(xy[:, None] - xy[None], axis=-1) < r[:, None] + r[None]
+        for i in range(len(lo)):
+          for j in range(len(lo)):
+            if i != j and touch[i, j]:
+              assert lo[i] >= hi[j] + cfg.drop_gap - 1e-6 or lo[j] >= hi[i] + cfg.drop_gap - 1e-6
+          support = [hi[j] + cfg.drop_gap for j in range(len(lo)) if j != i and touch[i, j]]
+          assert np.isclose(lo[i], cfg.drop_clearance) or np.isclose(lo[i], support, atol=1e-6).any()
+      tops.append(hi.max() if a.any() else 0.0)
+    tower_tops.append(np.asarray(tops))
+  # Stacking only where footprints overlap starts the piles lower, never higher.
+  assert np.all(tower_tops[0] <= tower_tops[1] + 1e-6) and tower_tops[0].sum() < 0.8 * tower_tops[1].sum()
+  with pytest.raises(ValueError, match="drop_stack"):
+    scene.SceneConfig(drop_stack="tower")
 
 
 def test_scene_config_validation():

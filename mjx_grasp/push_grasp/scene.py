@@ -54,6 +54,11 @@ class SceneConfig:
       this (m): the central part of the workspace.
     drop_clearance: lowest dropped object's bottom height (m); the others are
       stacked above it in random order with ``drop_gap`` between them.
+    drop_stack: "overlapping" (default): an object is stacked only above the
+      earlier ones whose footprint circle its own overlaps, so one that
+      overlaps none drops from ``drop_clearance``; "all": every object above
+      every earlier one, one tower (7 objects start up to ~0.45 m up and
+      are still collapsing after 0.6 s).
     robot: actuation / gripper settings.
     max_object_angular_speed, max_object_speed: after every physics step of
       `settle` and the primitives, each object's angular speed (rad/s) and
@@ -103,6 +108,7 @@ class SceneConfig:
   drop_half_extent: float = 0.1
   drop_clearance: float = 0.01
   drop_gap: float = 0.01
+  drop_stack: str = "overlapping"
   robot: robot.RobotConfig = robot.RobotConfig()
   max_object_angular_speed: float | None = 50.0
   max_object_speed: float | None = 5.0
@@ -134,6 +140,8 @@ class SceneConfig:
           f"side (x < {-self.workspace_size / 2})")
     if not 0 < self.drop_half_extent <= self.workspace_size / 2:
       raise ValueError("SceneConfig.drop_half_extent must be in (0, S/2]")
+    if self.drop_stack not in ("overlapping", "all"):
+      raise ValueError(f"SceneConfig.drop_stack must be 'overlapping' or 'all', got {self.drop_stack!r}")
     for name in ("max_object_angular_speed", "max_object_speed",
                  "max_finger_speed"):
       cap = getattr(self, name)
@@ -618,8 +626,11 @@ def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
 
   Chosen slots get a random x, y in the central square (|x|, |y| <
   ``cfg.drop_half_extent``), a random yaw, upright, and are stacked in random
-  order with ``cfg.drop_gap`` between them so no two start overlapping;
-  settling then lets them fall into a pile.
+  order with ``cfg.drop_gap`` between them so no two start overlapping:
+  above the earlier objects whose footprint circle (radius: half the
+  horizontal diagonal, so any yaw) overlaps theirs (``drop_stack``
+  "overlapping"), or above all earlier ones ("all"); settling then lets them
+  fall into a pile.
 
   Args:
     rng: PRNG key.
@@ -637,10 +648,23 @@ def sample_drop_poses(rng: jax.Array, cfg: SceneConfig, num_objects: jax.Array
   half = cfg.drop_half_extent
   xy = jax.random.uniform(k_xy, (n, 2), minval=-half, maxval=half)
   yaw = jax.random.uniform(k_yaw, (n,), minval=0.0, maxval=2 * jnp.pi)
-  height = jnp.asarray([objects.shape_extents(s)[2] for s in cfg.object_pool])
-  below = (rank[None, :] < rank[:, None]) & active[None, :]
-  z = (cfg.drop_clearance + below.astype(height.dtype) @ (height + cfg.drop_gap)
-       + height / 2)
+  extents = np.asarray([objects.shape_extents(s) for s in cfg.object_pool])
+  height = jnp.asarray(extents[:, 2])
+  below = (rank[None, :] < rank[:, None]) & active[None, :]  # [i, j]: j is stacked before i
+  if cfg.drop_stack == "all":
+    bottom = cfg.drop_clearance + below.astype(height.dtype) @ (height + cfg.drop_gap)
+  else:
+    radius = jnp.asarray(0.5 * np.hypot(extents[:, 0], extents[:, 1]))
+    gap = jnp.linalg.norm(xy[:, None] - xy[None, :], axis=-1)
+    under = below & (gap < radius[:, None] + radius[None, :])
+
+    def place(k, bottom):  # the k-th object of the order, above those placed before it that it overlaps
+      i = jnp.argmax(rank == k)
+      top = jnp.where(under[i], bottom + height + cfg.drop_gap, cfg.drop_clearance)
+      return bottom.at[i].set(jnp.max(top))
+
+    bottom = jax.lax.fori_loop(0, n, place, jnp.full((n,), cfg.drop_clearance, height.dtype))
+  z = bottom + height / 2
   pos = jnp.concatenate([xy, z[:, None]], axis=1)
   return pos, yaw_quat(yaw), active
 
