@@ -60,6 +60,9 @@ def test_config_errors_name_the_field():
     env_lib.EnvConfig(rest_steps=-1)
   with pytest.raises(ValueError, match="rest_speed"):
     env_lib.EnvConfig(rest_speed=0.0)
+  with pytest.raises(ValueError, match="settle_steps=130 must be a multiple of rest_block_steps=50"):
+    env_lib.EnvConfig(settle_steps=130)
+  assert env_lib.EnvConfig(settle_steps=130, rest_steps=0).settle_steps == 130
   with pytest.raises(ValueError, match="workspace"):
     env_lib.EnvConfig(heightmap=HeightmapConfig(workspace_size=0.224))
   assert env_lib.EnvConfig().with_workspace(0.224).heightmap.workspace_size == 0.224
@@ -112,6 +115,8 @@ def test_settle_until_rest_takes_no_steps_at_rest_and_settles_a_drop(small_env):
   assert abs(cube_z - 0.025) < 2e-3, cube_z  # fell and came to rest on the table
   with pytest.raises(ValueError, match="block_steps"):
     scene_lib.settle_until_rest(env.mjx_model, env._data0, env.layout, active, max_steps=100, block_steps=0)
+  with pytest.raises(ValueError, match="min_steps"):
+    scene_lib.settle_until_rest(env.mjx_model, env._data0, env.layout, active, max_steps=100, min_steps=70)
 
 
 def test_grasp_on_target_succeeds_and_ends_episode(small_env):

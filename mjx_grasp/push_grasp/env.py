@@ -150,6 +150,10 @@ class EnvConfig:
     if self.rest_steps < 0 or self.rest_block_steps < 1:
       raise ValueError(f"EnvConfig.rest_steps must be >= 0 and rest_block_steps >= 1, got {self.rest_steps} "
                        f"and {self.rest_block_steps}")
+    if self.rest_steps and self.settle_steps % self.rest_block_steps:
+      raise ValueError(f"EnvConfig.settle_steps={self.settle_steps} must be a multiple of rest_block_steps="
+                       f"{self.rest_block_steps} while rest_steps > 0 (both run in one loop of blocks); change one, "
+                       "or set rest_steps=0")
     if not (self.rest_speed > 0 and self.rest_angular_speed > 0):
       raise ValueError(f"EnvConfig.rest_speed and rest_angular_speed must be > 0, got {self.rest_speed} and "
                        f"{self.rest_angular_speed}")
@@ -294,10 +298,12 @@ class PushGraspEnv:
   def _start(self, pos, quat, slot_rgb, active, target) -> EnvState:
     data = scene_lib.set_object_poses(self.layout, self._data0, pos, quat, active)
     cfg = self.config
-    data = scene_lib.settle(self.mjx_model, data, cfg.settle_steps, self.layout)
-    if cfg.rest_steps:
-      data, _ = scene_lib.settle_until_rest(self.mjx_model, data, self.layout, active, cfg.rest_steps,
-                                            cfg.rest_block_steps, cfg.rest_speed, cfg.rest_angular_speed)
+    if cfg.rest_steps:  # the fixed steps and the ones until rest in one loop: one physics step to compile
+      data, _ = scene_lib.settle_until_rest(self.mjx_model, data, self.layout, active,
+                                            cfg.settle_steps + cfg.rest_steps, cfg.rest_block_steps,
+                                            cfg.rest_speed, cfg.rest_angular_speed, min_steps=cfg.settle_steps)
+    else:
+      data = scene_lib.settle(self.mjx_model, data, cfg.settle_steps, self.layout)
     data, active = self._park_outside(data, active)
     obs = self.render(data, slot_rgb, active, target)
     ok = _finite(data)

@@ -567,23 +567,28 @@ def objects_moving(layout: SceneLayout, data: mjx.Data, active: jax.Array, max_s
 
 def settle_until_rest(mjx_model: mjx.Model, data: mjx.Data, layout: SceneLayout, active: jax.Array,
                       max_steps: int, block_steps: int = 50, max_speed: float = 0.05,
-                      max_angular_speed: float = 1.0) -> tuple[mjx.Data, jax.Array]:
-  """Steps `settle` ``block_steps`` at a time while `objects_moving`, at most ``max_steps`` steps in all.
+                      max_angular_speed: float = 1.0, min_steps: int = 0) -> tuple[mjx.Data, jax.Array]:
+  """Steps `settle` ``block_steps`` at a time: ``min_steps`` steps, then on while `objects_moving`, at most
+  ``max_steps`` steps in all.
 
-  A `lax.while_loop`: vmapped, every scene runs as many blocks as the slowest one (a scene already at rest keeps
-  its state; only the cost is shared), so in a large batch a reset usually costs the full ``max_steps``.
-  Objects that leave the workspace meanwhile no longer count (the caller parks them).
+  A `lax.while_loop` around one block, so a reset's fixed settling and its settling until rest compile one physics
+  step between them (MJX's step is the costly part of a compile). Vmapped, every scene runs as many blocks as the
+  slowest one (a scene already at rest keeps its state; only the cost is shared), so in a large batch a reset
+  usually costs the full ``max_steps``. Objects that leave the workspace meanwhile no longer count (the caller parks
+  them).
 
   Returns:
     (data, the steps taken, int32).
   """
-  if int(block_steps) < 1 or int(max_steps) < 0:
-    raise ValueError(f"settle_until_rest: block_steps must be >= 1 and max_steps >= 0, got {block_steps}, "
-                     f"{max_steps}")
+  block_steps, max_steps, min_steps = int(block_steps), int(max_steps), int(min_steps)
+  if block_steps < 1 or not 0 <= min_steps <= max_steps or min_steps % block_steps:
+    raise ValueError(f"settle_until_rest: block_steps must be >= 1 and 0 <= min_steps <= max_steps with min_steps "
+                     f"a multiple of block_steps, got block_steps={block_steps}, min_steps={min_steps}, "
+                     f"max_steps={max_steps}")
 
   def cond(carry):
     d, n = carry
-    return (n < max_steps) & objects_moving(layout, d, active, max_speed, max_angular_speed)
+    return (n < min_steps) | ((n < max_steps) & objects_moving(layout, d, active, max_speed, max_angular_speed))
 
   def body(carry):
     d, n = carry
