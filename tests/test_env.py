@@ -25,7 +25,8 @@ RES = 32
 @pytest.fixture(scope="module")
 def small_env():
   cfg = env_lib.EnvConfig(scene=scene_lib.SceneConfig(object_pool=("cube", "plank")),
-                          heightmap=HeightmapConfig(resolution=RES), num_objects=2, settle_steps=150)
+                          heightmap=HeightmapConfig(resolution=RES), num_objects=2, settle_steps=150,
+                          rest_steps=600)  # the opt-in settling until rest, which these tests also exercise
   env = env_lib.PushGraspEnv(cfg)
   reset_to = jax.jit(jax.vmap(env.reset_to))
   step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None, None)))
@@ -61,8 +62,8 @@ def test_config_errors_name_the_field():
   with pytest.raises(ValueError, match="rest_speed"):
     env_lib.EnvConfig(rest_speed=0.0)
   with pytest.raises(ValueError, match="settle_steps=130 must be a multiple of rest_block_steps=50"):
-    env_lib.EnvConfig(settle_steps=130)
-  assert env_lib.EnvConfig(settle_steps=130, rest_steps=0).settle_steps == 130
+    env_lib.EnvConfig(settle_steps=130, rest_steps=600)
+  assert env_lib.EnvConfig(settle_steps=130).settle_steps == 130  # rest_steps=0 (default): no constraint
   with pytest.raises(ValueError, match="workspace"):
     env_lib.EnvConfig(heightmap=HeightmapConfig(workspace_size=0.224))
   assert env_lib.EnvConfig().with_workspace(0.224).heightmap.workspace_size == 0.224

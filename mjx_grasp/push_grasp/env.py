@@ -85,11 +85,13 @@ class EnvConfig:
     rest_steps: after those, at most this many more steps, in blocks of
       ``rest_block_steps``, while an object over the workspace moves faster
       than ``rest_speed`` (m/s) or ``rest_angular_speed`` (rad/s)
-      (`scene.settle_until_rest`; 0: off). The 7-object drop piles were at
-      rest in 4 of 32 scenes after the 300 fixed steps, in 31 of 32 with
-      this (docs/results/reset_rest_fix_2026-12-24). Vmapped, the batch
-      runs to its slowest scene: a large batch's reset costs settle_steps +
-      rest_steps physics steps.
+      (`scene.settle_until_rest`; 0, the default: off). The 7-object drop
+      piles were at rest in 4 of 32 scenes after the 300 fixed steps, in 31
+      of 32 with 600 (docs/results/reset_rest_fix_2026-12-24). Vmapped, the
+      batch runs to its slowest scene: a large batch's reset costs
+      settle_steps + rest_steps physics steps. Off by default: with it and
+      ``drop_stack="overlapping"`` the `cpu` config's one measured training
+      learnt far less (docs/results/make_train_rest_2026-12-24).
     num_objects: objects of a default reset (training phases override it).
     push_surface_margin: pushes start above the highest point within this
       distance (m) of the chosen pixel (about the closed fingers' half width),
@@ -112,7 +114,7 @@ class EnvConfig:
   max_actions: int = 30
   max_no_change: int = 10
   settle_steps: int = 300
-  rest_steps: int = 600
+  rest_steps: int = 0
   rest_block_steps: int = 50
   rest_speed: float = 0.05
   rest_angular_speed: float = 1.0

@@ -54,11 +54,11 @@ class SceneConfig:
       this (m): the central part of the workspace.
     drop_clearance: lowest dropped object's bottom height (m); the others are
       stacked above it in random order with ``drop_gap`` between them.
-    drop_stack: "overlapping" (default): an object is stacked only above the
-      earlier ones whose footprint circle its own overlaps, so one that
-      overlaps none drops from ``drop_clearance``; "all": every object above
-      every earlier one, one tower (7 objects start up to ~0.45 m up and
-      are still collapsing after 0.6 s).
+    drop_stack: "all" (default): every object above every earlier one, one
+      tower (7 objects start up to ~0.45 m up and are still collapsing after
+      0.6 s); "overlapping": an object is stacked only above the earlier
+      ones whose footprint circle its own overlaps, so one that overlaps
+      none drops from ``drop_clearance`` (docs/results/drop_stack_2026-12-24).
     robot: actuation / gripper settings.
     max_object_angular_speed, max_object_speed: after every physics step of
       `settle` and the primitives, each object's angular speed (rad/s) and
@@ -108,7 +108,7 @@ class SceneConfig:
   drop_half_extent: float = 0.1
   drop_clearance: float = 0.01
   drop_gap: float = 0.01
-  drop_stack: str = "overlapping"
+  drop_stack: str = "all"
   robot: robot.RobotConfig = robot.RobotConfig()
   max_object_angular_speed: float | None = 50.0
   max_object_speed: float | None = 5.0
