@@ -33,6 +33,17 @@ def test_bad_variants_fail_before_compiling_with_the_setting_named(variant, mess
   assert message in capsys.readouterr().err
 
 
+def test_stages_picks_what_is_timed_and_names_an_unknown_one(tmp_path, capsys):
+  out = tmp_path / "physics.json"
+  assert bench.main(["--suite", "physics", "--batch", "2", "--objects", "1", "--pool", "cube", "--stages", "rollout",
+                     "--settle-steps", "5", "--reps", "2", "--repeats", "1", "--json", str(out)]) == 0
+  variant = json.loads(out.read_text())["variants"]["default"]
+  assert list(variant["ms_per_batched_step"]) == ["rollout"]
+  assert variant["scene_steps_per_s"] > 0 and variant["stages_sum_ms"] is None
+  assert bench.main(["--suite", "physics", "--stages", "rollout,solvr"]) == 2
+  assert "solvr not among smooth" in capsys.readouterr().err
+
+
 def test_a_tiny_breakdown_times_every_stage_and_restores_the_default(tmp_path):
   out = tmp_path / "physics.json"
   assert bench.main(["--suite", "physics", "--batch", "2", "--objects", "1", "--pool", "cube",

@@ -19,7 +19,8 @@ cone or cone Hessian (``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solv
   rollout     ``--reps`` steps in one ``lax.scan``, as `scene.settle` and the primitives run them (per step)
 
 Each stage is one jitted, vmapped call on the same settled scene batch, and the best of ``--repeats`` calls is
-reported. (Not a scan of the stage: a stage whose output does not feed its own input is loop-invariant, and XLA
+reported (``--stages`` picks some: each compiles a program of its own, so ``--stages rollout`` compares variants
+in a fraction of the time). (Not a scan of the stage: a stage whose output does not feed its own input is loop-invariant, and XLA
 hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``, private API: this is a
 diagnostic, pinned to the mujoco version it prints).
 """
@@ -53,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--settle-steps", type=int, default=200, help="physics steps before timing (contacts form)")
   parser.add_argument("--reps", type=int, default=20, help="physics steps of the timed rollout (one lax.scan)")
   parser.add_argument("--repeats", type=int, default=5, help="timed calls per figure (the best is reported)")
+  parser.add_argument("--stages", default=",".join(STAGES),
+                      help="comma-separated stages to time (default all); each compiles a program of its own, so "
+                           "'rollout' alone compares variants in a fraction of the time")
   parser.add_argument("--seed", type=int, default=0)
 
 
@@ -130,6 +134,14 @@ def _stage_functions(m: mjx.Model) -> dict:
   }
 
 
+def parse_stages(text: str) -> tuple[str, ...]:
+  stages = tuple(s.strip() for s in text.split(",") if s.strip())
+  unknown = [s for s in stages if s not in STAGES]
+  if unknown or not stages:
+    raise ValueError(f"--stages {text!r}: {', '.join(unknown) or 'none given'} not among {', '.join(STAGES)}")
+  return stages
+
+
 def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
   """Settles a batch with the process's default cone Hessian, then times each stage traced with ``hessian``'s."""
   model, layout = scene.build_model(cfg)
@@ -149,12 +161,16 @@ def time_variant(cfg: scene.SceneConfig, hessian: str, args) -> dict:
          "ms_per_batched_step": {}}
   stages = _stage_functions(m)
   stages["rollout"] = lambda d: jax.lax.scan(lambda c, _: (mjx.step(m, c), None), d, None, length=args.reps)[0]
-  for name, fn in stages.items():
+  for name in parse_stages(args.stages):
+    fn = stages[name]
     seconds = _best_time(jax.jit(jax.vmap(fn)), data, repeats=args.repeats) / (args.reps if name == "rollout" else 1)
     out["ms_per_batched_step"][name] = 1e3 * seconds
     print(f"  {name:<10} {1e3 * seconds:9.3f} ms per batched step ({b} scenes)", flush=True)
-  out["stages_sum_ms"] = sum(v for k, v in out["ms_per_batched_step"].items() if k not in ("step", "rollout"))
-  out["scene_steps_per_s"] = b / (out["ms_per_batched_step"]["rollout"] / 1e3)
+  timed = out["ms_per_batched_step"]
+  parts = [k for k in STAGES if k not in ("step", "rollout")]
+  # The sum of MJX's stages, for comparison with a whole step: only meaningful when every stage was timed.
+  out["stages_sum_ms"] = sum(timed[k] for k in parts) if all(k in timed for k in parts) else None
+  out["scene_steps_per_s"] = b / (timed["rollout"] / 1e3) if "rollout" in timed else None
   return out
 
 
@@ -162,6 +178,7 @@ def run(args) -> dict:
   base = scene_config(args)
   if args.reps < 1 or args.repeats < 1:
     raise ValueError("--reps and --repeats must be >= 1")
+  parse_stages(args.stages)
   variants = [v.strip() or "default" for v in args.variants.split(";")]
   parsed = [parse_variant(v, base) for v in variants]  # every variant checked before anything compiles
   result = {"batch": args.batch, "objects": args.objects, "pool": list(base.object_pool),
@@ -172,7 +189,8 @@ def run(args) -> dict:
       r = time_variant(cfg, hessian, args)
     finally:  # the default back
       mjx_solver.install_default()
-    print(f"[physics] {text}: {r['scene_steps_per_s']:,.0f} scene steps/s; ncon {r['ncon']} "
+    rate = f"{r['scene_steps_per_s']:,.0f} scene steps/s" if r["scene_steps_per_s"] else "rollout not timed"
+    print(f"[physics] {text}: {rate}; ncon {r['ncon']} "
           f"({r['contacts_touching_mean']:.1f} touching, at most {r['contacts_touching_max']}), nefc {r['nefc']}"
           + (f"; every contact slot touching in {r['saturated_scenes']} scenes: raise max_contacts"
              if r["saturated_scenes"] else ""), flush=True)
