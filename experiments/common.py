@@ -116,7 +116,7 @@ def next_chunk_would_overrun(time_limit_s: float | None, t0: float, chunk_s: flo
 
 
 def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", time_limit_s: float | None = None,
-               log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+               eval_iterations: int = 0, log=print) -> tuple[Any, dict[str, Any], dict[str, Any]]:
   """Trains ``len(rngs)`` runs side by side: init and every chunk are ONE vmapped, compiled call over all runs
   (a single run uses the trainer's own unvmapped programs, which ``experiments.train`` compiles and caches).
 
@@ -132,6 +132,8 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     time_limit_s: a wall budget in seconds counted from before init (so compile included): the loop stops before
       a chunk that, at the last chunk's pace, would end past it (`next_chunk_would_overrun`; init and one chunk
       always run). None: run every chunk.
+    eval_iterations: > 0: after training, each run's greedy policy and a random primitive-and-pixel policy act
+      for this many iterations through the same compiled chunk (`evaluate_policies`), in ``info["evaluation"]``.
 
   Seeds: the vmapped programs are other programs than the unvmapped ones, and seed s of a grid is not bit for bit
   the run that ``experiments.train`` (or ``train_runs`` with one run) makes of seed s: the parameter init's rbg draw
@@ -141,7 +143,9 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
   Returns:
     (states, metrics, info): the vmapped runner states, numpy metrics of shape (runs, iterations done) per key,
     and {"iterations", "iterations_planned", "stopped_early", "wall_s", "first_chunk_s_incl_compile",
-    "init_s_incl_compile", "actions_per_s_after_first_chunk", "failures" (run index -> reason)}.
+    "init_s_incl_compile", "actions_per_s_after_first_chunk", "failures" (run index -> reason)}, and with
+    ``eval_iterations`` "evaluation" (`evaluate_policies`' dict, each figure a list over the runs) and
+    "wall_s_evaluation".
   """
   import jax
   import numpy as np
@@ -158,15 +162,16 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     one = lambda tree: jax.tree.map(lambda x: x[0], tree)  # noqa: E731
     rng_1, hparams_1 = one(rngs), one(hparams)
     init = lambda: trainer.init(rng_1, hparams_1)  # noqa: E731
-    chunk = lambda s: trainer.run_chunk(s, hparams_1)  # noqa: E731
+    run_chunk, hparams_in = trainer.run_chunk, hparams_1
     batched = lambda tree: jax.tree.map(lambda x: x[None], tree)  # noqa: E731
   else:
     init_all = jax.jit(jax.vmap(trainer.init))
     # The old state is dead once the chunk has run: donating it keeps one copy of the runs' replay on the device.
-    chunk_all = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0)
+    run_chunk = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0)
     init = lambda: init_all(rngs, hparams)  # noqa: E731
-    chunk = lambda s: chunk_all(s, hparams)  # noqa: E731
+    hparams_in = hparams
     batched = lambda tree: tree  # noqa: E731
+  chunk = lambda s: run_chunk(s, hparams_in)  # noqa: E731
   t0 = time.time()
   states = jax.block_until_ready(init())
   init_s = time.time() - t0
@@ -188,8 +193,19 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
       log(f"[{label}] time limit of {time_limit_s:g} s: another chunk would pass it, stopping at iteration "
           f"{done}/{total}")
       break
-  states = batched(states)
   wall = time.time() - t_start
+  evaluation = None
+  if eval_iterations > 0:
+    t_eval = time.time()
+    # The vmapped chunk donates its input: each policy starts from a copy of the trained states.
+    evaluation = evaluate_policies(run_chunk, states, hparams_in, eval_iterations, per_chunk, scenes,
+                                   copy_state=runs > 1)
+    evaluation = jax.tree.map(lambda x: np.reshape(x, (runs,)).tolist(), evaluation)
+    log(f"[{label}] greedy vs random-pixel grasp success per run: "
+        + ", ".join(f"{g:.3f} vs {r:.3f}" for g, r in zip(evaluation["eval_greedy"]["grasp_success"],
+                                                         evaluation["eval_random_pixel"]["grasp_success"]))
+        + f" ({eval_iterations} iterations each, {time.time() - t_eval:.0f} s)")
+  states = batched(states)
   metrics = {k: np.concatenate([m[k] for m in parts], axis=1) for k in parts[0]}
   failed = np.asarray(jax.device_get(states.failure.failed)).reshape(runs)
   reasons = np.asarray(jax.device_get(states.failure.reason)).reshape(runs)
@@ -203,7 +219,51 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
       "actions_per_s_after_first_chunk": steady / max(wall - first_chunk_s, 1e-9) if steady > 0 else None,
       "failures": failures,
   }
+  if evaluation is not None:
+    info.update(evaluation=evaluation, wall_s_evaluation=time.time() - t_eval)
   return states, metrics, info
+
+
+def evaluate_policies(run_chunk: Any, state: Any, hparams: Any, iterations: int, iterations_per_chunk: int,
+                      scenes: int, copy_state: bool = False) -> dict[str, Any]:
+  """Greedy policy vs random primitive-and-pixel, each for ``iterations`` actions per scene, no learning.
+
+  Both run through the training chunk ``run_chunk(state, hparams) -> (state, metrics)`` (a trainer's own, or the
+  runs' vmapped one, whose figures then have a leading runs axis) with ``dqn.frozen_policy_hparams``: the compiled
+  program is reused, the parameters stay as trained, and the training scenes go on (finished episodes restart from
+  fresh scenes of the last phase). The states it returns are discarded; ``copy_state`` passes each policy a copy
+  of ``state``, for a chunk that donates its input.
+
+  Returns {"eval_greedy": {...}, "eval_random_pixel": {...}, "grasp_success_vs_random"}: grasps, grasp success,
+  target grasps per grasp, push ratio and actions, numpy arrays of shape () or (runs,).
+  """
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+
+  from mjx_grasp.agents import dqn
+
+  out: dict[str, Any] = {}
+  for name, epsilon in (("greedy", 0.0), ("random_pixel", 1.0)):
+    hp = dqn.frozen_policy_hparams(hparams, epsilon)
+    rows, s = [], state
+    for i in range(-(-iterations // iterations_per_chunk)):
+      if copy_state and i == 0:
+        s = jax.tree.map(jnp.copy, s)
+      s, metrics = run_chunk(s, hp)
+      rows.append(jax.device_get(metrics))
+    m = {k: np.concatenate([np.asarray(r[k]) for r in rows], axis=-1)[..., :iterations] for k in rows[0]}
+    grasps = np.sum(m["num_grasps"], axis=-1)
+    per_grasp = lambda x: np.sum(x * m["num_grasps"], axis=-1) / np.maximum(grasps, 1.0)  # noqa: E731
+    out[f"eval_{name}"] = {
+        "grasps": grasps,
+        "grasp_success": per_grasp(m["grasp_success"]),
+        "target_success_per_grasp": per_grasp(m["target_success"]),
+        "push_ratio": np.mean(m["push_ratio"], axis=-1),
+        "actions": np.full(np.shape(grasps), iterations * scenes),
+    }
+  out["grasp_success_vs_random"] = out["eval_greedy"]["grasp_success"] - out["eval_random_pixel"]["grasp_success"]
+  return out
 
 
 def write_json_atomic(path: str, payload: Any) -> None:

@@ -6,7 +6,10 @@ Every (seed, lr, gamma) combination is a run; all runs go through the
 trainer's init and chunk vmapped (``experiments.common.train_runs``), so they
 share one compile and one device program, with a progress line per chunk.
 Per-run metrics go to ``DIR/run_XXX/metrics.jsonl``; a table of the runs
-(last 10 % of training) to ``DIR/summary.md`` and ``DIR/summary.json``.
+(last 10 % of training, and, as ``experiments.train`` reports it, each trained
+greedy policy against random pixels for the config's ``eval_iterations``
+through the same compiled chunk; ``--set eval_iterations=0`` skips it) to
+``DIR/summary.md`` and ``DIR/summary.json``.
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
   hparams = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *per_run)
   rngs = jax.numpy.stack([jax.random.PRNGKey(cfg.seed + s) for s, _, _ in grid])
   t0 = time.time()
-  states, metrics, run_info = train_runs(trainer, rngs, hparams, label="sweep", log=log)
+  states, metrics, run_info = train_runs(trainer, rngs, hparams, label="sweep", eval_iterations=cfg.eval_iterations,
+                                         log=log)
   wall = time.time() - t0
   os.makedirs(out, exist_ok=True)
   rows = []
@@ -70,16 +74,27 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
         "final_loss": float(metrics["loss"][i, -1]),
         "finite": bool(np.all(np.isfinite(metrics["loss"][i]))),
     })
-  summary = {"config": cfg.name, "runs": rows, "wall_s_incl_compile": wall,
+    if "evaluation" in run_info:  # the trained greedy policy against random pixels, as experiments.train reports
+      ev = run_info["evaluation"]
+      rows[-1].update({f"eval_{p}": {k: v[i] for k, v in ev[f"eval_{p}"].items()} for p in ("greedy", "random_pixel")})
+      rows[-1]["grasp_success_vs_random"] = ev["grasp_success_vs_random"][i]
+  summary = {"config": cfg.name, "runs": rows, "wall_s_incl_compile": wall, "eval_iterations": cfg.eval_iterations,
              "actions_per_s_after_first_chunk": run_info["actions_per_s_after_first_chunk"],
              "device": device_info()}
   write_json_atomic(os.path.join(out, "summary.json"), summary)
-  lines = ["| run | seed | lr | gamma | grasp success | target success | loss (last 10 %) |", "|---|---|---|---|---|---|---|"]
+  evaluated = "eval_greedy" in rows[0]
+  lines = ["| run | seed | lr | gamma | grasp success | target success | loss (last 10 %) |"
+           + (" greedy grasp success | random-pixel grasp success | greedy push ratio |" if evaluated else ""),
+           "|---|---|---|---|---|---|---|" + ("---|---|---|" if evaluated else "")]
   lines += [f"| {r['run']} | {r['seed']} | {r['learning_rate']:g} | {r['gamma']:g} | {r['grasp_success']:.3f} | "
-            f"{r['target_success']:.3f} | {r['loss']:.4f} |" for r in rows]
+            f"{r['target_success']:.3f} | {r['loss']:.4f} |"
+            + (f" {r['eval_greedy']['grasp_success']:.3f} | {r['eval_random_pixel']['grasp_success']:.3f} | "
+               f"{r['eval_greedy']['push_ratio']:.2f} |" if evaluated else "") for r in rows]
   with open(os.path.join(out, "summary.md"), "w") as f:
     f.write(f"Sweep of config `{cfg.name}`: {len(grid)} runs vmapped side by side, {wall:.1f} s incl. compile "
-            f"on {summary['device']['name']}\n\n" + "\n".join(lines) + "\n")
+            f"on {summary['device']['name']}. Grasp and target success: training's last 10 % of iterations"
+            + (f"; greedy and random-pixel: {cfg.eval_iterations} iterations of each policy after training, no "
+               "learning" if evaluated else "") + "\n\n" + "\n".join(lines) + "\n")
   log("\n".join(lines))
   return summary
 

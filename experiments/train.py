@@ -19,6 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from experiments import common
 from experiments import configs as configs_lib
 from experiments.common import (CACHE_ENV, device_info, enable_compilation_cache, next_chunk_would_overrun,
                                 progress_line, write_json_atomic)
@@ -231,35 +232,12 @@ def run(
 
 
 def evaluate_policies(trainer, state, hparams, iterations: int) -> dict:
-  """Greedy policy vs random primitive-and-pixel, each for ``iterations`` actions per scene, no learning.
-
-  Both run through the trained state's own compiled chunk (``dqn.frozen_policy_hparams``), continuing the training
-  scenes (finished episodes restart from fresh scenes of the last phase); the returned states are discarded.
-  """
+  """Greedy policy vs random primitive-and-pixel for one run (`common.evaluate_policies`), as floats."""
   import jax
 
-  from mjx_grasp.agents import dqn
-
-  out: dict[str, Any] = {}
-  chunk = trainer.config.iterations_per_chunk
-  scenes = trainer.config.num_scenes
-  for name, epsilon in (("greedy", 0.0), ("random_pixel", 1.0)):
-    hp = dqn.frozen_policy_hparams(hparams, epsilon)
-    rows, s = [], state
-    for _ in range(-(-iterations // chunk)):
-      s, metrics = trainer.run_chunk(s, hp)  # parameters stay as trained (zero step); s is discarded after
-      rows.append(jax.device_get(metrics))
-    m = {k: np.concatenate([np.asarray(r[k]) for r in rows])[:iterations] for k in rows[0]}
-    grasps = float(np.sum(m["num_grasps"]))
-    out[f"eval_{name}"] = {
-        "grasps": grasps,
-        "grasp_success": float(np.sum(m["grasp_success"] * m["num_grasps"]) / max(grasps, 1.0)),
-        "target_success_per_grasp": float(np.sum(m["target_success"] * m["num_grasps"]) / max(grasps, 1.0)),
-        "push_ratio": float(np.mean(m["push_ratio"])),
-        "actions": iterations * scenes,
-    }
-  out["grasp_success_vs_random"] = out["eval_greedy"]["grasp_success"] - out["eval_random_pixel"]["grasp_success"]
-  return out
+  out = common.evaluate_policies(trainer.run_chunk, state, hparams, iterations, trainer.config.iterations_per_chunk,
+                                 trainer.config.num_scenes)
+  return jax.tree.map(lambda x: x.item(), out)
 
 
 def main(argv: list[str] | None = None) -> int:

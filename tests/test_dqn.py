@@ -152,7 +152,8 @@ def test_vmapped_seeds_differ_and_lr_sweep_shares_one_program(toy, tmp_path):
   seeds = sorted({s for s, _ in losses})
   assert losses[(seeds[0], 1e-4)] != losses[(seeds[1], 1e-4)]  # seeds give different runs
   assert losses[(seeds[0], 1e-4)] != losses[(seeds[0], 1e-2)]  # so do learning rates
-  assert (tmp_path / "summary.md").exists()
+  assert all(r["eval_greedy"]["actions"] == cfg.eval_iterations * cfg.train.num_scenes for r in runs)
+  assert "greedy grasp success" in (tmp_path / "summary.md").read_text()
 
 
 def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(toy):
@@ -188,6 +189,31 @@ def test_chunked_vmapped_runs_equal_the_one_call_train_and_stop_at_a_time_limit(
   assert short["loss"].shape == (2, cfg.train.iterations_per_chunk)
   np.testing.assert_allclose(short["loss"], metrics["loss"][:, :cfg.train.iterations_per_chunk], rtol=1e-5)
   assert "time limit" in lines[-1]
+
+
+def test_side_by_side_runs_evaluate_each_trained_policy_and_keep_the_trained_state(toy):
+  cfg, env, trainer, hp = toy
+  rngs = jnp.stack([jax.random.PRNGKey(7), jax.random.PRNGKey(8)])
+  hparams = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * 2), hp)
+  lines = []
+  # 3 evaluation iterations: two chunks of 2, the second cut to 1.
+  states, _, info = common.train_runs(trainer, rngs, hparams, eval_iterations=3, log=lines.append)
+  ev = info["evaluation"]
+  for policy in ("eval_greedy", "eval_random_pixel"):
+    assert ev[policy]["actions"] == [3 * cfg.train.num_scenes] * 2
+    assert all(0.0 <= g <= 1.0 for g in ev[policy]["grasp_success"])
+    assert all(0.0 <= g <= 3 * cfg.train.num_scenes for g in ev[policy]["grasps"])
+  assert "greedy vs random-pixel grasp success per run" in lines[-1]
+  # The vmapped chunk donates its input: evaluating from copies leaves the trained states as trained.
+  plain, _, _ = common.train_runs(trainer, rngs, hparams, log=lambda s: None)
+  jax.tree.map(np.testing.assert_array_equal, states.params, plain.params)
+
+  # One run: the same figures as experiments.train's evaluation of that state (the same programs).
+  one, _, one_info = common.train_runs(trainer, rngs[:1], jax.tree.map(lambda x: x[:1], hparams), eval_iterations=3,
+                                       log=lambda s: None)
+  direct = train.evaluate_policies(trainer, jax.tree.map(lambda x: x[0], one), hp, 3)
+  for policy in ("eval_greedy", "eval_random_pixel"):
+    assert {k: v[0] for k, v in one_info["evaluation"][policy].items()} == direct[policy]
 
 
 def test_physics_blow_up_stops_with_iteration_and_scene_saved(toy, tmp_path):
