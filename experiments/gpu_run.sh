@@ -109,6 +109,12 @@ train_set=(--set train.num_scenes=${PAPER_SCENES:-256} --set "train.phases=((0, 
 if [ -n "$POOL" ]; then
   train_set+=(--set "train.env.scene.object_pool=('${POOL//,/\',\'}',)")
 fi
+# TRAIN_SET: more overrides for every trainer stage, space-separated (no spaces inside a value), e.g.
+# TRAIN_SET="--set train.env.scene.cone=pyramidal" (a physics setting the trainer then compiles with everywhere)
+if [ -n "${TRAIN_SET:-}" ]; then
+  read -ra extra_set <<< "$TRAIN_SET"
+  train_set+=("${extra_set[@]}")
+fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$WORK/gpu.txt"
 $PY -c "import jax, mujoco, flax, optax; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__, 'flax', flax.__version__)"
 
