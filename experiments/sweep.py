@@ -55,7 +55,7 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
   t0 = time.time()
   states, metrics, run_info = train_runs(trainer, rngs, hparams, label="sweep", eval_iterations=cfg.eval_iterations,
                                          log=log)
-  wall = time.time() - t0
+  wall = time.time() - t0 - run_info.get("wall_s_evaluation", 0.0)  # training, compile included
   os.makedirs(out, exist_ok=True)
   rows = []
   for i, (seed, lr, gamma) in enumerate(grid):
@@ -79,6 +79,7 @@ def sweep(cfg: configs_lib.RunConfig, out: str, seeds: int, lrs: list[float], ga
       rows[-1].update({f"eval_{p}": {k: v[i] for k, v in ev[f"eval_{p}"].items()} for p in ("greedy", "random_pixel")})
       rows[-1]["grasp_success_vs_random"] = ev["grasp_success_vs_random"][i]
   summary = {"config": cfg.name, "runs": rows, "wall_s_incl_compile": wall, "eval_iterations": cfg.eval_iterations,
+             "wall_s_evaluation": run_info.get("wall_s_evaluation"),
              "actions_per_s_after_first_chunk": run_info["actions_per_s_after_first_chunk"],
              "device": device_info()}
   write_json_atomic(os.path.join(out, "summary.json"), summary)
