@@ -201,10 +201,11 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
     evaluation = evaluate_policies(run_chunk, states, hparams_in, eval_iterations, per_chunk, scenes,
                                    copy_state=runs > 1)
     evaluation = jax.tree.map(lambda x: np.reshape(x, (runs,)).tolist(), evaluation)
+    eval_s = time.time() - t_eval
     log(f"[{label}] greedy vs random-pixel grasp success per run: "
         + ", ".join(f"{g:.3f} vs {r:.3f}" for g, r in zip(evaluation["eval_greedy"]["grasp_success"],
                                                          evaluation["eval_random_pixel"]["grasp_success"]))
-        + f" ({eval_iterations} iterations each, {time.time() - t_eval:.0f} s)")
+        + f" ({eval_iterations} iterations each, {eval_s:.0f} s)")
   states = batched(states)
   metrics = {k: np.concatenate([m[k] for m in parts], axis=1) for k in parts[0]}
   failed = np.asarray(jax.device_get(states.failure.failed)).reshape(runs)
@@ -220,7 +221,7 @@ def train_runs(trainer: Any, rngs: Any, hparams: Any, *, label: str = "runs", ti
       "failures": failures,
   }
   if evaluation is not None:
-    info.update(evaluation=evaluation, wall_s_evaluation=time.time() - t_eval)
+    info.update(evaluation=evaluation, wall_s_evaluation=eval_s)
   return states, metrics, info
 
 
@@ -246,10 +247,8 @@ def evaluate_policies(run_chunk: Any, state: Any, hparams: Any, iterations: int,
   out: dict[str, Any] = {}
   for name, epsilon in (("greedy", 0.0), ("random_pixel", 1.0)):
     hp = dqn.frozen_policy_hparams(hparams, epsilon)
-    rows, s = [], state
-    for i in range(-(-iterations // iterations_per_chunk)):
-      if copy_state and i == 0:
-        s = jax.tree.map(jnp.copy, s)
+    rows, s = [], jax.tree.map(jnp.copy, state) if copy_state else state
+    for _ in range(-(-iterations // iterations_per_chunk)):
       s, metrics = run_chunk(s, hp)
       rows.append(jax.device_get(metrics))
     m = {k: np.concatenate([np.asarray(r[k]) for r in rows], axis=-1)[..., :iterations] for k in rows[0]}

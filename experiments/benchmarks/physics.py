@@ -20,8 +20,8 @@ cone or cone Hessian (``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solv
 
 Each stage is one jitted, vmapped call on the same settled scene batch, and the best of ``--repeats`` calls is
 reported (``--stages`` picks some: each compiles a program of its own, so ``--stages rollout`` compares variants
-in a fraction of the time). (Not a scan of the stage: a stage whose output does not feed its own input is loop-invariant, and XLA
-hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``, private API: this is a
+in a fraction of the time). (Not a scan of the stage: a stage whose output does not feed its own input is
+loop-invariant, and XLA hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``, private API: this is a
 diagnostic, pinned to the mujoco version it prints).
 """
 

@@ -89,9 +89,11 @@ class EnvConfig:
       piles were at rest in 4 of 32 scenes after the 300 fixed steps, in 31
       of 32 with 600 (docs/results/reset_rest_fix_2026-12-24). Vmapped, the
       batch runs to its slowest scene: a large batch's reset costs
-      settle_steps + rest_steps physics steps. Off by default: with it and
-      ``drop_stack="overlapping"`` the `cpu` config's one measured training
-      learnt far less (docs/results/make_train_rest_2026-12-24).
+      settle_steps + rest_steps physics steps. Off by default for that cost
+      (the `cpu` trainer at 0.81x with ``drop_stack="overlapping"``): 3 seeds
+      of the `cpu` config learnt no worse with both on
+      (docs/results/rest_seeds_2026-12-24; one earlier run's worse figure,
+      docs/results/make_train_rest_2026-12-24, was within the seeds' spread).
     num_objects: objects of a default reset (training phases override it).
     push_surface_margin: pushes start above the highest point within this
       distance (m) of the chosen pixel (about the closed fingers' half width),
