@@ -111,7 +111,7 @@ if [ -n "$POOL" ]; then
   train_set+=(--set "train.env.scene.object_pool=('${POOL//,/\',\'}',)")
 fi
 # TRAIN_SET: more overrides for every trainer stage, space-separated (no spaces inside a value), e.g.
-# TRAIN_SET="--set train.env.scene.cone=pyramidal" (a physics setting the trainer then compiles with everywhere)
+# TRAIN_SET="--set train.env.scene.cone=elliptic" (a physics setting the trainer then compiles with everywhere)
 if [ -n "${TRAIN_SET:-}" ]; then
   read -ra extra_set <<< "$TRAIN_SET"
   train_set+=("${extra_set[@]}")

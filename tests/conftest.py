@@ -59,7 +59,7 @@ def sliding_pair():
   0.4 m/s along x, not yet stepped: contacts resting, sliding and in every zone of the friction cone."""
   import numpy as np
 
-  cfg = scene.SceneConfig(object_pool=("cube", "plank"))
+  cfg = scene.SceneConfig(object_pool=("cube", "plank"), cone="elliptic")  # the cones mjx_solver's Hessian is for
   model, layout = scene.build_model(cfg)
   m = mjx.put_model(model)
   pos, quat, active = scene.sample_drop_poses(jax.random.PRNGKey(3), cfg, 2)

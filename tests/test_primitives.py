@@ -199,11 +199,16 @@ def test_press_depth_limits_how_hard_a_blocked_grasp_presses(blocked_grasps):
   # Without a floor the pad lands on the neighbour either way and rests on its
   # top, ~4 cm above its command (the landing itself, at ~1 m/s, is a brief
   # ~250 N impact in both); through the close the limit decides how hard the
-  # arm presses a 75 g cube into the table (measured: ~20 N against ~80 N).
+  # arm presses a 75 g cube into the table: the median of the close's steps,
+  # measured ~23 N against ~81 N (pyramidal cones; elliptic 21.5 against 83).
+  # Not the maximum: the largest single contact's normal force peaks briefly
+  # where the cones differ (pyramidal 45 N, elliptic 29 N, for the same ~153 N
+  # summed over the pad's contacts).
   for trace in (guarded, unguarded):
     assert abs(trace["pad_bottom"][b[2] - 1] - 2 * CUBE_Z) < 0.004
-  assert guarded["pad_force"][close].max() < 35.0
-  assert unguarded["pad_force"][close].max() > 2 * guarded["pad_force"][close].max()
+  guarded_press = np.median(guarded["pad_force"][close])
+  assert guarded_press < 35.0
+  assert np.median(unguarded["pad_force"][close]) > 2.5 * guarded_press
 
 
 def test_grasp_height_clears_objects_under_the_pads_not_the_table(cube_scene):

@@ -45,8 +45,14 @@ class SceneConfig:
       iterations for the same accuracy). Which is faster where is measured by
       ``python -m experiments.bench --suite physics``.
     iterations, ls_iterations: solver iterations / line-search steps.
-    cone: friction cone, "elliptic" or "pyramidal". Elliptic with impratio 1
-      holds grasps (platform.md); pyramidal lets pads sink into objects.
+    cone: friction cone, "pyramidal" (default) or "elliptic". Both hold
+      every scripted grasp of the block set with these stiff contacts (the
+      oracle: 20/20 per shape at seed 0, 60/60 at seed 1, tool error
+      <= 1.7 mm; platform.md's sinking pads were pyramidal cones with pad
+      friction 1.5-2), and a 3-seed `cpu` sweep learned at least as well
+      with pyramidal ones; they make the trainer 1.16x faster on an H200
+      (a physics step 1.42x) and cost nothing on the CPU (1.04x).
+      docs/results/pyramidal_2026-12-24/ and h200_2026-12-24c/.
     impratio: frictional-to-normal constraint impedance ratio.
     object_friction, table_friction: sliding friction coefficients.
     solref, solimp: contact softness of objects and table (stiff set).
@@ -99,7 +105,7 @@ class SceneConfig:
   iterations: int = 5
   ls_iterations: int = 6
   solver: str = "Newton"
-  cone: str = "elliptic"
+  cone: str = "pyramidal"
   impratio: float = 1.0
   object_friction: float = 1.0
   table_friction: float = 1.0
