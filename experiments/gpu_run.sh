@@ -20,7 +20,7 @@
 #   bench-physics      one physics step split into MJX's stages (collision, constraints, solver, ...) at each of
 #                      PHYS_BATCHES (default "32 256"; pool ENV_POOL), for each of PHYS_VARIANTS (default: the
 #                      library's, the 128 and 64 deepest contacts (SceneConfig.max_contacts; the paper configs keep
-#                      128), pyramidal cones; see experiments/benchmarks/physics.py); PHYS_STAGES (e.g.
+#                      128), elliptic cones (the default until 2026-12-24); see experiments/benchmarks/physics.py); PHYS_STAGES (e.g.
 #                      "step,rollout") times only those stages (each compiles a program of its own: ~1.5-2 min per
 #                      variant for all). On an H100 on 2026-12-22 the blocked cone Hessian (mjx_grasp/mjx_solver.py)
 #                      ran 53k-112k scene steps/s at 256-4,096 scenes, without a contact cap (README); this says
@@ -185,7 +185,7 @@ for s in "$@"; do
       for b in ${PHYS_BATCHES:-32 256}; do
         stage bench-physics-$b ${PHYS_S:-240} $PY -m experiments.bench --suite physics --batch $b \
           --objects ${ENV_OBJECTS:-7} ${ENV_POOL:+--pool $ENV_POOL} \
-          --variants "${PHYS_VARIANTS:-default;max_contacts=128;max_contacts=64;cone=pyramidal}" \
+          --variants "${PHYS_VARIANTS:-default;max_contacts=128;max_contacts=64;cone=elliptic}" \
           ${PHYS_STAGES:+--stages $PHYS_STAGES} --json "$WORK/bench_physics_$b.json"
       done ;;
     bench-train)

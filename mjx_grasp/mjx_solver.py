@@ -4,7 +4,9 @@ MJX's JAX solver (``mujoco.mjx._src.solver._update_gradient``) builds the Newton
 as ``J^T C J``, with ``C`` a dense nefc x nefc matrix: the constraint impedances ``D * active`` on its diagonal plus
 every contact's cone Hessian block ``H_c``, added one contact at a time. It does this in every solver iteration. The
 push-grasp scene has nefc = 536 rows and 176 contacts: 176 updates of a 536 x 536 matrix, then a 50 x 536 x 536
-product, per scene and iteration. On a GPU, vmapped over a batch, that matrix is B x 1.1 MB.
+product, per scene and iteration. On a GPU, vmapped over a batch, that matrix is B x 1.1 MB. (That is the scene
+with ``SceneConfig(cone="elliptic")``, every config's default until 2026-12-24; pyramidal cones, the default since,
+have no cone Hessian blocks, and `update_gradient` hands them to MJX's own code.)
 
 The same Hessian, without ``C``, is
 
@@ -16,7 +18,7 @@ arithmetic; in float32 the two differ by rounding (`tests/test_mjx_solver.py` co
 `install()` swaps MJX's function for `update_gradient` below (the rest of it is MJX's code, unchanged) when the
 installed MJX has the dense form; a later MJX without it is left alone. ``import mjx_grasp`` installs it;
 ``MJX_GRASP_DENSE_CONE_HESSIAN=1`` in the environment keeps MJX's own (for comparisons:
-``python -m experiments.bench --suite physics --variants "default;cone_hessian=dense"``).
+``python -m experiments.bench --suite physics --variants "cone=elliptic;cone=elliptic,cone_hessian=dense"``).
 """
 
 from __future__ import annotations

@@ -10,7 +10,10 @@ from mujoco import mjx
 from experiments import bench
 from mjx_grasp.push_grasp import scene
 
-POOL = ("cube", "plank")  # the pool of conftest.sliding_pair
+# The pool of conftest.sliding_pair, whose settled, sliding state each capped and uncapped model here starts from.
+# That state was settled with elliptic cones and these models have the default pyramidal ones: the cone changes
+# no array's layout, and every comparison is between models of the same cone, so only the start is not quite rest.
+POOL = ("cube", "plank")
 STEPS = 20
 
 

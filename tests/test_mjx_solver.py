@@ -2,6 +2,7 @@
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
@@ -17,7 +18,9 @@ pytestmark = pytest.mark.skipif(mjx_solver._original is None,
 @pytest.fixture(scope="module")
 def sliding_scene(sliding_pair):
   """Two objects settled on the table, then one of them sliding: contacts in every zone of the cone."""
-  _, _, m, d = sliding_pair
+  model, _, m, d = sliding_pair
+  # The Hessian is for elliptic cones: with pyramidal ones both paths would run MJX's own code and agree trivially.
+  assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
   return m, jax.jit(lambda d: mjx.forward(m, d))(d)
 
 

@@ -157,6 +157,7 @@ def blocked_grasps():
     on_pad = jnp.isin(con.geom, pads).any(axis=1) & (con.dist < 0)
     pos, _ = scene.object_poses(layout, d)
     return dict(pad_force=jnp.max(jnp.where(on_pad, normal, 0.0)),
+                pad_force_sum=jnp.sum(jnp.where(on_pad, normal, 0.0)),
                 pad_bottom=d.geom_xpos[pads, 2].min() - layout.pad_half_height,
                 obj_pos=pos)
 
@@ -201,14 +202,17 @@ def test_press_depth_limits_how_hard_a_blocked_grasp_presses(blocked_grasps):
   # ~250 N impact in both); through the close the limit decides how hard the
   # arm presses a 75 g cube into the table: the median of the close's steps,
   # measured ~23 N against ~81 N (pyramidal cones; elliptic 21.5 against 83).
-  # Not the maximum: the largest single contact's normal force peaks briefly
-  # where the cones differ (pyramidal 45 N, elliptic 29 N, for the same ~153 N
-  # summed over the pad's contacts).
+  # Not its maximum: the largest single contact's normal force peaks briefly
+  # where the cones differ (pyramidal 45 N, elliptic 29 N). Summed over the
+  # pads' contacts the peak is the same ~153 N in both against 281-336 N
+  # unguarded, which bounds a short hard press too.
   for trace in (guarded, unguarded):
     assert abs(trace["pad_bottom"][b[2] - 1] - 2 * CUBE_Z) < 0.004
   guarded_press = np.median(guarded["pad_force"][close])
   assert guarded_press < 35.0
   assert np.median(unguarded["pad_force"][close]) > 2.5 * guarded_press
+  assert guarded["pad_force_sum"][close].max() < 220.0
+  assert unguarded["pad_force_sum"][close].max() > 250.0
 
 
 def test_grasp_height_clears_objects_under_the_pads_not_the_table(cube_scene):

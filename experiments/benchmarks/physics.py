@@ -5,7 +5,8 @@ On an H100 (2026-12-22, README) a batched physics step of the 7-object scene cos
 4.8 ms at 256 with the library's (53k steps/s; 112k at 4,096 scenes, still 9x short of the goal). This suite
 splits one step into MJX's stages and times each on its own, for each of several physics settings
 (``--variants``), so that one device call says which stage scales with the batch and whether another solver,
-cone or cone Hessian (``cone_hessian=dense``: MJX's own, see `mjx_grasp.mjx_solver`) or contact cap
+cone or cone Hessian (``cone=elliptic,cone_hessian=dense``: MJX's own for elliptic cones, see `mjx_grasp.mjx_solver`;
+pyramidal cones, the default since 2026-12-24, always run MJX's own) or contact cap
 (``max_contacts=64``: MJX keeps the deepest 64 contacts, the constraint and solver stages shrink;
 ``max_geom_pairs``: its broad phase) changes it:
 
@@ -50,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="comma-separated object pool (default: one slot per shape of the block set)")
   parser.add_argument("--variants", default="default",
                       help="';'-separated physics settings, each 'default' or comma-separated SceneConfig "
-                           "key=value overrides, e.g. 'default;solver=CG;cone=pyramidal;iterations=2'")
+                           "key=value overrides, e.g. 'default;solver=CG;cone=elliptic;iterations=2'")
   parser.add_argument("--settle-steps", type=int, default=200, help="physics steps before timing (contacts form)")
   parser.add_argument("--reps", type=int, default=20, help="physics steps of the timed rollout (one lax.scan)")
   parser.add_argument("--repeats", type=int, default=5, help="timed calls per figure (the best is reported)")
@@ -91,7 +92,7 @@ def parse_variant(text: str, base: scene.SceneConfig) -> tuple[scene.SceneConfig
       continue
     if not sep or key not in kinds:
       raise ValueError(f"--variants: {item!r} is not KEY=VALUE with KEY a SceneConfig field or cone_hessian "
-                       f"(e.g. solver=CG, cone=pyramidal, iterations=2, cone_hessian=dense)")
+                       f"(e.g. solver=CG, cone=elliptic, iterations=2, cone_hessian=dense)")
     kind, optional = kinds[key]
     if kind not in (int, float, str):
       raise ValueError(f"--variants: {key} is not a number or a string setting; set it in a config instead")
