@@ -20,9 +20,9 @@
 #   bench-physics      one physics step split into MJX's stages (collision, constraints, solver, ...) at each of
 #                      PHYS_BATCHES (default "32 256"; pool ENV_POOL), for each of PHYS_VARIANTS (default: the
 #                      library's, the 128 and 64 deepest contacts (SceneConfig.max_contacts; the paper configs keep
-#                      128), elliptic cones (the default until 2026-12-24); see experiments/benchmarks/physics.py); PHYS_STAGES (e.g.
-#                      "step,rollout") times only those stages (each compiles a program of its own: ~1.5-2 min per
-#                      variant for all). On an H100 on 2026-12-22 the blocked cone Hessian (mjx_grasp/mjx_solver.py)
+#                      128), elliptic cones (the default until 2026-12-24); see experiments/benchmarks/physics.py);
+#                      PHYS_STAGES (e.g. "step,rollout") times only those stages (each compiles a program of its
+#                      own: ~1.5-2 min per variant for all). On an H100 on 2026-12-22 the blocked cone Hessian (mjx_grasp/mjx_solver.py)
 #                      ran 53k-112k scene steps/s at 256-4,096 scenes, without a contact cap (README); this says
 #                      where its time goes and what the cap saves
 #   bench-train        end-to-end trainer actions/s at PAPER_SCENES scenes (pool POOL), train-paper's overrides;

@@ -47,8 +47,8 @@ def test_stages_picks_what_is_timed_and_names_an_unknown_one(tmp_path, capsys):
 def test_a_tiny_breakdown_times_every_stage_and_restores_the_default(tmp_path):
   out = tmp_path / "physics.json"
   assert bench.main(["--suite", "physics", "--batch", "2", "--objects", "1", "--pool", "cube",
-                     "--variants", "cone=elliptic,cone_hessian=dense", "--settle-steps", "5", "--reps", "2", "--repeats", "1",
-                     "--json", str(out)]) == 0
+                     "--variants", "cone=elliptic,cone_hessian=dense", "--settle-steps", "5", "--reps", "2",
+                     "--repeats", "1", "--json", str(out)]) == 0
   result = json.loads(out.read_text())
   variant = result["variants"]["cone=elliptic,cone_hessian=dense"]  # the cones the blocked Hessian is for
   assert set(variant["ms_per_batched_step"]) == set(physics.STAGES)

@@ -22,8 +22,8 @@ pyramidal cones, the default since 2026-12-24, always run MJX's own) or contact 
 Each stage is one jitted, vmapped call on the same settled scene batch, and the best of ``--repeats`` calls is
 reported (``--stages`` picks some: each compiles a program of its own, so ``--stages rollout`` compares variants
 in a fraction of the time). (Not a scan of the stage: a stage whose output does not feed its own input is
-loop-invariant, and XLA hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``, private API: this is a
-diagnostic, pinned to the mujoco version it prints).
+loop-invariant, and XLA hoists it out of the loop.) The stages are MJX's own functions (``mujoco.mjx._src``,
+private API: this is a diagnostic, pinned to the mujoco version it prints).
 """
 
 from __future__ import annotations
