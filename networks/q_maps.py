@@ -57,7 +57,7 @@ ARCHS = {**resnet.ARCHS, **densenet.ARCHS}
 STREAMS = ("joint", "colour_depth")
 COLOUR_STREAM_CHANNELS = (0, 1, 2, 4)  # r, g, b, mask of the [r, g, b, depth, mask] canvas
 DEPTH_STREAM_CHANNELS = (3,)
-NORMS = ("batch", "group")
+NORMS = ("batch", "group", "none")
 DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 
 
@@ -79,7 +79,8 @@ class QNetConfig:
     shared_trunk: False = two separate networks, PushNet and GraspNet (the paper); True = one trunk, two heads (GIT).
     num_rotations: R, rotations of 2 pi / R (16 = 22.5 degrees).
     compute_dtype: "float32", or "bfloat16" (params stay float32, outputs are float32).
-    norm: "group" (default) or "batch"; see the module docstring for why.
+    norm: "group" (default) or "batch"; see the module docstring for why. "none" drops every normalisation layer,
+      to measure their cost (`bench --suite networks --breakdown`), not to train.
     norm_groups: GroupNorm groups (reduced to gcd(channels, norm_groups) for narrow layers).
     bn_momentum: BatchNorm running-average momentum (0.9: a DQN run has only thousands of updates).
     output_stride: None = the arch's native stride (32 for the ResNets, 8 for "tiny"); a smaller power of two

@@ -77,10 +77,12 @@ def conv(features: int, kernel: int, stride: int = 1, dilation: int = 1, *, dtyp
 
 def norm_layer(kind: str, train: bool, *, groups: int, momentum: float, dtype: Any, param_dtype: Any,
                name: str | None = None) -> Callable[[jax.Array], jax.Array]:
-  """BatchNorm or GroupNorm with the settings the Q-network uses.
+  """BatchNorm or GroupNorm with the settings the Q-network uses, or none.
 
   BatchNorm normalises over every image of the call in train mode (for the Q-network: B scenes x K rotations) and
   uses its running averages otherwise. GroupNorm normalises each image alone, so train and acting modes agree.
+  "none" is the identity: it exists to measure what the normalisation layers cost (`bench --suite networks
+  --breakdown`); a deep ResNet without them trains poorly from this initialisation.
   """
   if kind == "batch":
     return nn.BatchNorm(use_running_average=not train, momentum=momentum, epsilon=1e-5, dtype=dtype,
@@ -93,7 +95,9 @@ def norm_layer(kind: str, train: bool, *, groups: int, momentum: float, dtype: A
       return nn.GroupNorm(num_groups=g, epsilon=1e-5, dtype=dtype, param_dtype=param_dtype, name=name)(x)
 
     return group_norm
-  raise ValueError(f"norm={kind!r} is unknown; use 'batch' or 'group'")
+  if kind == "none":
+    return lambda x: x
+  raise ValueError(f"norm={kind!r} is unknown; use 'batch', 'group' or 'none'")
 
 
 class _ResidualBlock(nn.Module):

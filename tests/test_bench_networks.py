@@ -20,5 +20,22 @@ def test_networks_benchmark_reports_inference_and_sgd_figures_with_progress(tmp_
   assert figures["gflops_per_inference"] > 0 and figures["flops_source"] == "jaxpr"
   assert figures["sgd_ms_per_step"] > 0 and figures["sgd_batch_scenes"] == 2
   progress = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[bench networks float32]")]
-  assert [line.split("] ")[1].split(" ")[0] for line in progress[:4]] == ["tiny", "initialised", "inference", "SGD"]
-  assert len(progress) == 5 and progress[4].endswith("ms per SGD step of 2 scene(s)")
+  assert [line.split("] ")[1].split(" ")[0] for line in progress[:5]] == ["tiny", "initialised", "inference",
+                                                                           "rotation", "SGD"]
+  assert len(progress) == 6 and progress[5].endswith("ms per SGD step of 2 scene(s)")
+  assert figures["rotation_resample_ms_per_call"] > 0 and "breakdown_ms_per_call" not in figures
+
+
+def test_networks_breakdown_times_each_part_of_the_acting_pass(tmp_path):
+  out = tmp_path / "networks.json"
+  assert bench.main(["--suite", "networks", "--arch", "tiny", "--resolution", "32", "--batch", "1", "--iters", "1",
+                     "--warmup", "0", "--dtype", "float32", "--skip-train", "--breakdown", "--json", str(out)]) == 0
+  figures = json.loads(out.read_text())["results"]["float32"]
+  parts = figures["breakdown_ms_per_call"]
+  assert set(parts) == {"rotate_in_ms", "rotate_back_ms", "trunks_heads_as_configured_ms", "trunks_heads_no_cam_ms",
+                        "trunks_heads_no_norm_ms", "trunks_heads_no_norm_no_cam_ms"}
+  assert all(ms > 0 for ms in parts.values())
+  assert figures["rotation_resample_ms_per_call"] == round(parts["rotate_in_ms"] + parts["rotate_back_ms"], 3)
+  assert set(figures["breakdown_shares"]) == {"rotation", "trunks_heads", "norm_of_trunks_heads",
+                                              "cam_of_trunks_heads"}
+  assert "sgd_ms_per_step" not in figures

@@ -344,6 +344,21 @@ def test_cam_off_changes_only_cam(tiny):
   assert np.abs(ungated - gated_q).max() > 0.05 * np.abs(gated_q).max()
 
 
+def test_norm_none_drops_exactly_the_normalisation_layers(tiny):
+  """norm="none" (what the networks benchmark's --breakdown times) keeps every conv and CAM weight and removes the
+  GroupNorm scales and biases, nothing else."""
+  _, variables_group, apply_group, _ = tiny
+  net_none = make_q_network(QNetConfig(arch="tiny", norm="none"), SIZE)
+  variables_none = net_none.init(jax.random.PRNGKey(0))
+  paths_group, paths_none = _paths(variables_group), _paths(variables_none)
+  assert paths_none == {p: s for p, s in paths_group.items() if not any("norm" in k for k in p)}
+  assert len(paths_group) > len(paths_none)
+  colour, depth, mask = _obs(np.random.default_rng(4), 1)
+  q_push, q_grasp = jax.jit(net_none.apply)(variables_none, colour, depth, mask)
+  assert q_push.shape == apply_group(variables_group, colour, depth, mask)[0].shape
+  assert np.isfinite(np.asarray(q_push)).all() and np.isfinite(np.asarray(q_grasp)).all()
+
+
 # ------------------------------------------------------------------------------------ apply_rotations / vmap
 
 

@@ -5,6 +5,8 @@ Measures, per compute dtype:
 - SGD steps/s: one DQN-like update on a batch of B scenes: forward the executed rotation k and k + R/2 (the grasp
   symmetry label VPG back-propagates) with gradients, Huber loss on the executed pixel only, optax SGD with momentum
   0.9 and weight decay 2e-5 (the paper's optimiser).
+- The acting pass's rotation resampling (in and back) per call, and with --breakdown the trunks + heads alone on
+  ready canvases, as configured and without CAM and / or normalisation layers: where an inference's time goes.
 - FLOPs per inference / per step counted from the jaxpr (convolutions and matrix products; `flops.py` says why not
   XLA's cost analysis), achieved TFLOP/s, and the fraction of the device's peak.
 
@@ -36,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
   parser.add_argument("--iters", type=int, default=10, help="timed calls per measurement")
   parser.add_argument("--warmup", type=int, default=2, help="untimed calls after compiling")
   parser.add_argument("--output-stride", type=int, default=None, help="dilate the trunk to this stride")
-  parser.add_argument("--norm", choices=("group", "batch"), default="group")
+  parser.add_argument("--norm", choices=("group", "batch", "none"), default="group",
+                      help="none: no normalisation layers (what they cost; not a network to train)")
   parser.add_argument("--head", choices=("vpg", "git"), default="vpg")
   parser.add_argument("--shared-trunk", action="store_true", help="one trunk, two heads (GIT) instead of two nets")
   parser.add_argument("--no-cam", action="store_true", help="ablation: no channel attention (needed by densenet121)")
@@ -44,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="colour_depth: VPG's colour + mask and depth trunks (the vpg_target network with "
                            "--arch densenet121 --no-cam)")
   parser.add_argument("--skip-train", action="store_true", help="only measure inference")
+  parser.add_argument("--breakdown", action="store_true",
+                      help="also time the trunks + heads alone on ready canvases, as configured and without CAM "
+                           "and / or normalisation layers (one more compile each), to show where the acting "
+                           "pass's time goes")
   parser.add_argument("--fp32-precision", choices=("default", "highest"), default="default",
                       help="matmul/conv precision of float32 runs (default allows TF32 on GPUs)")
   parser.add_argument("--peak-tflops", type=float, default=None,
@@ -75,6 +82,75 @@ def _peak(dtype: str, device: dict, override: float | None) -> float | None:
   if device["platform"] == "gpu" and any(h in device["device_kind"] for h in _HOPPER):
     return PEAK_TFLOPS[dtype]
   return None
+
+
+def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtype: str, infer_s: float) -> dict:
+  """The acting pass in its parts: the rotation resampling in (rotate + pad + normalise + cast, the B x R canvases
+  materialised as the trunk reads them) and back (both maps rotated back, cropped and upsampled), always; with
+  --breakdown also the trunks + heads alone on ready canvases, as configured and with CAM and / or every
+  normalisation layer removed (`norm="none"`), each its own compiled program on the same canvases."""
+  import dataclasses
+
+  import jax
+  import jax.numpy as jnp
+
+  from networks import rotation
+  from networks.q_maps import QMapModel, make_q_network, normalise_inputs
+
+  b, r, n, p, f = args.batch, cfg.num_rotations, args.resolution, net.padded_size, net.feature_size
+  angles = jnp.broadcast_to(rotation.rotation_angles(jnp.arange(r), r), (b, r))
+
+  def rotate_in(colour, depth, mask):
+    raw = jnp.concatenate([colour, depth[..., None], mask[..., None]], -1)
+    canvas = rotation.rotate_and_pad(raw, angles, p, cfg.rotation_padding)
+    return normalise_inputs(canvas).reshape(b * r, p, p, 5).astype(cfg.dtype)
+
+  def rotate_back(push, grasp):
+    return tuple(rotation.unrotate_crop_upsample(m, angles, (n, n), p, cfg.stride) for m in (push, grasp))
+
+  rotate_in = jax.jit(rotate_in)
+  canvases = jax.block_until_ready(rotate_in(*obs))
+  maps = jax.random.normal(jax.random.PRNGKey(0), (2, b, r, f, f), jnp.float32)
+  parts = {"rotate_in_ms": _time(rotate_in, obs, args.iters, args.warmup) * 1e3,
+           "rotate_back_ms": _time(jax.jit(rotate_back), (maps[0], maps[1]), args.iters, args.warmup) * 1e3}
+  out: dict[str, Any] = {"rotation_resample_ms_per_call": round(parts["rotate_in_ms"] + parts["rotate_back_ms"], 3)}
+  _say(dtype, f"rotation resampling: in {parts['rotate_in_ms']:.2f} ms, back {parts['rotate_back_ms']:.2f} ms "
+              f"per call")
+  if not args.breakdown:
+    return out
+  variants = {"as_configured": cfg}
+  if cfg.cam:
+    variants["no_cam"] = dataclasses.replace(cfg, cam=False)
+  if cfg.norm != "none":
+    variants["no_norm"] = dataclasses.replace(cfg, norm="none")
+    if cfg.cam:
+      variants["no_norm_no_cam"] = dataclasses.replace(cfg, norm="none", cam=False)
+  for name, vcfg in variants.items():
+    variables = jax.jit(make_q_network(vcfg, n).init)(jax.random.PRNGKey(1234))
+    model = QMapModel(vcfg)
+    forward = jax.jit(lambda v, x, model=model: model.apply(v, x, False))
+    t0 = time.perf_counter()
+    forward = forward.lower(variables, canvases).compile()
+    compile_s = time.perf_counter() - t0
+    parts[f"trunks_heads_{name}_ms"] = _time(forward, (variables, canvases), args.iters, args.warmup) * 1e3
+    _say(dtype, f"trunks + heads, {name}: {parts[f'trunks_heads_{name}_ms']:.2f} ms per call of {b * r} canvases "
+                f"(compiled in {compile_s:.1f} s)")
+    del variables
+  full = parts["trunks_heads_as_configured_ms"]
+  shares = {"rotation": (parts["rotate_in_ms"] + parts["rotate_back_ms"]) / (infer_s * 1e3),
+            "trunks_heads": full / (infer_s * 1e3)}
+  if "no_norm" in variants:
+    # What removing the normalisation layers saves, as a share of the trunks + heads as configured.
+    shares["norm_of_trunks_heads"] = 1.0 - parts["trunks_heads_no_norm_ms"] / full
+  if "no_cam" in variants:
+    shares["cam_of_trunks_heads"] = 1.0 - parts["trunks_heads_no_cam_ms"] / full
+  out["breakdown_ms_per_call"] = {k: round(v, 3) for k, v in parts.items()}
+  out["breakdown_shares"] = {k: round(v, 4) for k, v in shares.items()}
+  out["breakdown_note"] = ("shares of the acting pass (infer_ms_per_call) for rotation and trunks_heads; norm / cam "
+                           "shares are what removing them saves of trunks_heads; parts are separate programs, so "
+                           "they need not sum to the whole")
+  _say(dtype, "shares: " + ", ".join(f"{k} {v:.1%}" for k, v in shares.items()))
+  return out
 
 
 def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
@@ -133,18 +209,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
     if dtype == "float32" and args.peak_tflops is None:
       result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
 
-  # The rotation resampling alone, to show it is cheap next to the trunk.
-  from networks.q_maps import normalise_inputs
-
-  def rotate_only(colour, depth, mask):
-    raw = jnp.concatenate([colour, depth[..., None], mask[..., None]], -1)
-    angles = jnp.broadcast_to(rotation.rotation_angles(jnp.arange(r), r), (b, r))
-    canvas = normalise_inputs(rotation.rotate_and_pad(raw, angles, net.padded_size, cfg.rotation_padding))
-    maps = canvas[..., :net.feature_size * cfg.stride:cfg.stride, :net.feature_size * cfg.stride:cfg.stride, 0]
-    return rotation.unrotate_crop_upsample(maps, angles, (n, n), net.padded_size, cfg.stride)
-
-  rot = jax.jit(rotate_only).lower(colour, depth, mask).compile()
-  result["rotation_resample_ms_per_call"] = round(_time(rot, (colour, depth, mask), args.iters, args.warmup) * 1e3, 3)
+  result.update(_acting_parts(args, cfg, net, (colour, depth, mask), dtype, sec))
 
   if not args.skip_train:
     tx = optax.chain(optax.add_decayed_weights(2e-5), optax.sgd(1e-4, momentum=0.9))
@@ -220,7 +285,7 @@ def run(args: argparse.Namespace) -> dict:
       "config": {"arch": args.arch, "resolution": args.resolution, "batch": args.batch, "iters": args.iters,
                  "output_stride": args.output_stride, "norm": args.norm, "head": args.head,
                  "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "streams": args.streams,
-                 "fp32_precision": args.fp32_precision},
+                 "fp32_precision": args.fp32_precision, "breakdown": args.breakdown},
       "peaks_note": "bf16 800 TFLOP/s (measured H100 matmul), fp32 67 TFLOP/s (H100 non-tensor); TF32 495",
       "results": results,
       "device_name": device["name"],
