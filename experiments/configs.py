@@ -117,7 +117,7 @@ def _paper_net(**kw: Any) -> Any:
                        "scenes_per_call": 32, **kw})
 
 
-def _paper_env(reward: str = "dense") -> Any:
+def _paper_env(reward: str = "dense", **kw: Any) -> Any:
   """The world of the paper-scale configs: 224 x 224 heightmaps, the block set, the 128 deepest contacts.
 
   MJX emits 4 contacts per candidate geom pair, touching or not (416 in the block set's scene, 360 in the 11 slots of
@@ -125,7 +125,7 @@ def _paper_env(reward: str = "dense") -> Any:
   densest hard scenes (docs/results/contact_cap_2026-12-22): keeping the 128 deepest leaves the physics as it is
   with the solver's matrices about 3x smaller, and the trainer reports any step that needed more.
   """
-  return _env_config(224, reward, **{"scene.max_contacts": 128})
+  return _env_config(224, reward, **{"scene.max_contacts": 128, **kw})
 
 
 def _paper_train(**kw: Any) -> dqn.TrainConfig:
@@ -206,7 +206,7 @@ def ours() -> RunConfig:
 
 
 def grasping_only() -> RunConfig:
-  """Baseline: grasp Q-map only, never pushes (sparse target-grasp reward through the same env)."""
+  """Baseline: grasp Q-map only, never pushes (the same env and dense reward, so its grasp rewards are ours)."""
   return dataclasses.replace(paper(), name="grasping_only", train=_paper_train(grasping_only=True))
 
 
@@ -219,9 +219,11 @@ def vpg_target() -> RunConfig:
 
 
 def git() -> RunConfig:
-  """Baseline GIT-style: dense reward, one DenseNet-121 shared by both primitives on colour + depth + target mask,
+  """Baseline GIT-style: dense reward with GIT's own 0.5 case (a grasp landing on the target, not the library's
+  default of a neighbour grasped), one DenseNet-121 shared by both primitives on colour + depth + target mask,
   GIT's 3x3 heads."""
-  train = _paper_train(network=_paper_net(arch="densenet121", cam=False, shared_trunk=True, head="git"))
+  train = _paper_train(env=_paper_env(**{"reward.partial_grasp": "lands_on_target"}),
+                       network=_paper_net(arch="densenet121", cam=False, shared_trunk=True, head="git"))
   return dataclasses.replace(paper(), name="git", train=train)
 
 

@@ -47,7 +47,7 @@ from experiments.evaluate import check_workspace, ends_summary, save_policy, sce
 METHODS = {
     "grasping_only": ("grasping_only", "Grasping-only: grasp Q map only, never pushes"),
     "vpg_target": ("vpg_target", "VPG-Target: VPG's colour and depth trunks, target mask, VPG's sparse reward"),
-    "git": ("git", "GIT-style: dense reward, no attention, one shared trunk"),
+    "git": ("git", "GIT-style: dense reward with GIT's grasp-on-target rule, no attention, one shared trunk"),
     "ours": ("ours", "Ours (paper): attention (CAM) + dense reward, two networks"),
     "ablation_dense_no_attention": ("ablation_dense_no_attention", "dense reward without attention"),
     "ablation_neither": ("ablation_neither", "neither attention nor dense reward"),
@@ -56,8 +56,8 @@ TABLE2_METHODS = ("grasping_only", "vpg_target", "git", "ours")
 ABLATION_METHODS = ("ours", "ablation_dense_no_attention", "ablation_neither")
 
 # What a preset keeps from its base config: network size, heightmap, batch and
-# schedule (the trunk arch too). The method-defining fields (reward variant, cam, shared trunk, head, streams,
-# grasping_only) come from the method's own config.
+# schedule (the trunk arch too). The method-defining fields (reward variant and partial-grasp rule, cam, shared
+# trunk, head, streams, grasping_only) come from the method's own config.
 METHOD_FIELDS_NETWORK = ("cam", "shared_trunk", "head", "streams")
 
 
@@ -71,7 +71,8 @@ def method_config(method: str, preset: str, overrides: list[str]) -> configs_lib
     net = dataclasses.replace(base.train.network, **{f: getattr(cfg.train.network, f)
                                                      for f in METHOD_FIELDS_NETWORK})
     env = dataclasses.replace(base.train.env, reward=dataclasses.replace(
-        base.train.env.reward, variant=cfg.train.env.reward.variant))
+        base.train.env.reward, variant=cfg.train.env.reward.variant,
+        partial_grasp=cfg.train.env.reward.partial_grasp))
     train = dataclasses.replace(base.train, network=net, env=env,
                                 grasping_only=cfg.train.grasping_only)
     cfg = dataclasses.replace(base, name=cfg.name, train=train)

@@ -131,16 +131,20 @@ def test_grasp_cases_and_partial_variants():
   on_other = Action(GRASP, 3, 162, 162)
   r, f = _reward(before, after_target, on_target, success=True, target=True)
   assert r == 1.0 and f["target_grasped"]
-  # Failed grasp whose jaws centre on the target: GIT's 0.5 (the default).
+  # The default rule: a successful grasp of a non-target object earns 0.5, a failed grasp on the target nothing
+  # (repeating one would otherwise be worth as much as the target itself; see the rewards module).
+  r, f = _reward(before, after_other, on_other, success=True)
+  assert r == 0.5 and f["non_target_grasped"]
   r, f = _reward(before, before, on_target)
-  assert r == 0.5 and f["grasp_on_target"] and not f["target_grasped"]
+  assert r == 0.0 and f["grasp_on_target"] and not f["target_grasped"]
   r, _ = _reward(before, before, on_other)  # failed, off target
   assert r == 0.0
-  r, f = _reward(before, after_other, on_other, success=True)
-  assert r == 0.0 and f["non_target_grasped"]
-  non_target = rw.RewardConfig(partial_grasp="non_target_grasped")
-  assert _reward(before, after_other, on_other, success=True, cfg=non_target)[0] == 0.5
-  assert _reward(before, before, on_target, cfg=non_target)[0] == 0.0
+  # GIT's rule: the failed grasp whose jaws centre on the target earns 0.5, a neighbour grasped nothing.
+  git = rw.RewardConfig(partial_grasp="lands_on_target")
+  r, f = _reward(before, before, on_target, cfg=git)
+  assert r == 0.5 and f["grasp_on_target"] and not f["target_grasped"]
+  assert _reward(before, after_other, on_other, success=True, cfg=git)[0] == 0.0
+  assert _reward(before, before, on_other, cfg=git)[0] == 0.0
   either = rw.RewardConfig(partial_grasp="either")
   assert _reward(before, after_other, on_other, success=True, cfg=either)[0] == 0.5
   assert _reward(before, before, on_target, cfg=either)[0] == 0.5
@@ -186,7 +190,7 @@ def test_weights_are_traced_and_vmappable():
   stack = jax.tree_util.tree_map(lambda *x: jnp.stack(x), before, before)
   r, _ = jax.vmap(rw.compute_reward, in_axes=(0, 0, 0, 0, 0, None, None))(
       stack, stack, actions, jnp.array([False, False]), jnp.array([False, False]),
-      rw.RewardWeights(), rw.RewardConfig())
+      rw.RewardWeights(), rw.RewardConfig(partial_grasp="lands_on_target"))
   np.testing.assert_allclose(r, [0.25, 0.5])
 
 

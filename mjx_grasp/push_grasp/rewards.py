@@ -14,10 +14,21 @@ Two named reward schemes (`RewardConfig.variant`):
   - the second 0.5 case (`RewardWeights.partial_grasp`), chosen by
     `RewardConfig.partial_grasp`:
 
-    * ``"lands_on_target"`` (default, GIT's): a grasp centred on a target pixel
-      that does not lift the target (failed, or lifted a neighbour);
-    * ``"non_target_grasped"``: a successful grasp of a non-target object;
-    * ``"either"``: both cases (the paper's OCR lists two 0.5 cases);
+    * ``"non_target_grasped"`` (default since 2026-12-25): a successful grasp
+      of a non-target object, one of the two 0.5 cases the paper's OCR lists;
+    * ``"lands_on_target"`` (GIT's, the default before): a grasp centred on a
+      target pixel that does not lift the target (failed, or lifted a
+      neighbour);
+    * ``"either"``: both cases.
+
+    Why not GIT's rule: with gamma 0.5 a failed grasp on the target that
+    changes nothing earns 0.5 and leaves the same state, so repeating it has
+    the value 0.5 / (1 - 0.5) = 1.0, as much as grasping the target. The
+    paper-scale run with it learned exactly that (best grasp Q 0.92 on the
+    hard scenarios, no pushes, 75 % of trials ended repeating a grasp that
+    changed nothing; 18.8 % target success); with ``"non_target_grasped"`` a
+    failed grasp earns 0 and taking a neighbour out earns 0.5, and the same
+    schedule reached 61-66 % (README, "GPU results").
   - anything else: 0.
 
 * ``"sparse"`` — VPG-Target's: a push that changes the scene (VPG's change
@@ -76,7 +87,8 @@ class RewardConfig:
   Attributes:
     variant: "dense" (paper / GIT) or "sparse" (VPG-Target).
     partial_grasp: which grasp gets `RewardWeights.partial_grasp` in the dense
-      variant: "lands_on_target" (default), "non_target_grasped" or "either".
+      variant: "non_target_grasped" (default; see the module docstring for
+      why), "lands_on_target" (GIT's) or "either".
     workspace_size: side of the heightmaps' workspace (m); sets the pixel size.
     num_rotations: K; rotation k points at k * 2 pi / K.
     push_length: push stroke (m).
@@ -93,7 +105,7 @@ class RewardConfig:
   """
 
   variant: str = "dense"
-  partial_grasp: str = "lands_on_target"
+  partial_grasp: str = "non_target_grasped"
   workspace_size: float = 0.448
   num_rotations: int = 16
   push_length: float = 0.1
