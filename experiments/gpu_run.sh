@@ -5,7 +5,7 @@
 #
 # Stages (each under its own time limit, so one that runs out of time still leaves the others' results):
 #   bench-net          ResNet-50 Q-nets at 224 x 224: inferences/s, SGD steps/s, TFLOP/s (fp32 and bf16); NET_ARGS
-#                      adds benchmark arguments (e.g. "--norm batch", "--no-cam", "--skip-train"), NET_TAG names the
+#                      adds benchmark arguments (e.g. "--norm batch", "--no-cam", "--skip-train", "--breakdown"), NET_TAG names the
 #                      stage's log and JSON (bench-net-TAG), so that variants in one call keep each other's
 #   bench-net-vpg      the same for the vpg_target baseline's network: per primitive a DenseNet-121 on colour + mask
 #                      and one on depth (bf16 unless NET_DTYPE)
