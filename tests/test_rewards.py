@@ -99,6 +99,25 @@ def test_push_touching_target_dense():
   assert f["push_touched_target"]
 
 
+def test_push_touch_needing_a_change():
+  """touch_needs_change: a push along a line through the target earns push_touch only when the scene changed, so
+  that running into the target and moving nothing is not worth repeating."""
+  before = _maps(SCENE, TARGET)
+  moved = _maps([(100, 125, 110, 135, 0.05)], (100, 125, 110, 135))
+  through = Action(PUSH, 0, 112, 80)
+  needs = rw.RewardConfig(touch_needs_change=True)
+  r, f = _reward(before, before, through, cfg=needs)  # nothing moved
+  assert f["push_target_pixels"] > 5 and not f["scene_changed"]
+  assert not f["push_touched_target"] and r == 0.0
+  r, f = _reward(before, moved, through, cfg=needs)
+  assert f["scene_changed"] and f["push_touched_target"] and r == pytest.approx(0.25)
+  # GIT's rule pays the line alone.
+  r, f = _reward(before, before, through, cfg=rw.RewardConfig(touch_needs_change=False))
+  assert f["push_touched_target"] and r == pytest.approx(0.25)
+  with pytest.raises(ValueError, match="touch_needs_change"):
+    rw.RewardConfig(touch_needs_change=1)
+
+
 def test_margin_increase_dense():
   walls = [(100, 125, 126, 140, 0.05), (100, 125, 86, 99, 0.05)]  # both sides
   before = _maps(SCENE + walls, TARGET)

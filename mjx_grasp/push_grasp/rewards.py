@@ -6,7 +6,9 @@ Two named reward schemes (`RewardConfig.variant`):
   values (spec: push_grasp.md, "Dense reward"):
 
   - push whose line crosses the target by more than ~1 cm
-    (`push_touched_target`): 0.25 (`RewardWeights.push_touch`);
+    (`push_touched_target`): 0.25 (`RewardWeights.push_touch`); with
+    `RewardConfig.touch_needs_change` only if the push changed the scene (the
+    spec's "touches / moves the target"), see below;
   - push after which the free margin around the target grew
     (`margin_increased`): 0.5 (`RewardWeights.push_margin`); a push that does
     both gets the larger of the two;
@@ -29,6 +31,13 @@ Two named reward schemes (`RewardConfig.variant`):
     changed nothing; 18.8 % target success); with ``"non_target_grasped"`` a
     failed grasp earns 0 and taking a neighbour out earns 0.5, and the same
     schedule reached 61-66 % (README, "GPU results").
+
+  - `RewardConfig.touch_needs_change`: the same trap for pushes. GIT pays a
+    push whose line crosses the target even when nothing moved (it ran into a
+    wall, or passed over the target), so repeating it is worth
+    0.25 / (1 - 0.5) = 0.5; with the flag (see its default) such a push earns
+    nothing: the touch must come with a scene change (VPG's change detection
+    below).
   - anything else: 0.
 
 * ``"sparse"`` — VPG-Target's: a push that changes the scene (VPG's change
@@ -89,6 +98,8 @@ class RewardConfig:
     partial_grasp: which grasp gets `RewardWeights.partial_grasp` in the dense
       variant: "non_target_grasped" (default; see the module docstring for
       why), "lands_on_target" (GIT's) or "either".
+    touch_needs_change: the dense variant's push-touch reward needs a scene
+      change as well (False: GIT's, the line crossing the target suffices).
     workspace_size: side of the heightmaps' workspace (m); sets the pixel size.
     num_rotations: K; rotation k points at k * 2 pi / K.
     push_length: push stroke (m).
@@ -106,6 +117,7 @@ class RewardConfig:
 
   variant: str = "dense"
   partial_grasp: str = "non_target_grasped"
+  touch_needs_change: bool = False
   workspace_size: float = 0.448
   num_rotations: int = 16
   push_length: float = 0.1
@@ -121,6 +133,8 @@ class RewardConfig:
     if self.variant not in VARIANTS:
       raise ValueError(f"unknown reward variant {self.variant!r}; use one of "
                        f"{', '.join(VARIANTS)}")
+    if not isinstance(self.touch_needs_change, bool):
+      raise ValueError(f"RewardConfig.touch_needs_change={self.touch_needs_change!r} must be True or False")
     if self.partial_grasp not in PARTIAL_GRASP_RULES:
       raise ValueError(f"unknown partial_grasp rule {self.partial_grasp!r}; use "
                        f"one of {', '.join(PARTIAL_GRASP_RULES)}")
@@ -236,6 +250,8 @@ def compute_reward(before: Heightmaps, after: Heightmaps, action, grasp_success,
   touch_pixels = cfg.touch_length / cfg.pixel_size(res)
   on_target = push_line_on_target(before.target_mask, action.rotation, row, col, cfg)
   touched = is_push & (on_target > touch_pixels)
+  if cfg.touch_needs_change:
+    touched = touched & changed
   occ_before, valid_before = margin_occupancy(before, cfg)
   occ_after, valid_after = margin_occupancy(after, cfg)
   margin_increased = (is_push & valid_before & valid_after
