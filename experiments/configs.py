@@ -456,7 +456,9 @@ def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, An
 
 # What the code did before a setting existed, where a named config now sets it otherwise: a stored run that lacks
 # the key was trained this way, not with today's value (an old `vpg_target` had one joint trunk per network).
-BEFORE_ADDED: dict[str, Any] = {"train.network.streams": "joint"}
+BEFORE_ADDED: dict[str, Any] = {"train.network.streams": "joint",
+                                 # GIT's push-touch reward, the only one before the flag (c8046b7).
+                                 "train.env.reward.touch_needs_change": False}
 
 
 def as_before_added(stored: Any) -> Any:

@@ -56,9 +56,10 @@ TABLE2_METHODS = ("grasping_only", "vpg_target", "git", "ours")
 ABLATION_METHODS = ("ours", "ablation_dense_no_attention", "ablation_neither")
 
 # What a preset keeps from its base config: network size, heightmap, batch and
-# schedule (the trunk arch too). The method-defining fields (reward variant and partial-grasp rule, cam, shared
-# trunk, head, streams, grasping_only) come from the method's own config.
+# schedule (the trunk arch too). The method-defining fields (the reward's rules: all of its RewardConfig but the
+# geometry; cam, shared trunk, head, streams, grasping_only) come from the method's own config.
 METHOD_FIELDS_NETWORK = ("cam", "shared_trunk", "head", "streams")
+REWARD_GEOMETRY_FIELDS = ("workspace_size", "num_rotations", "push_length")
 
 
 def method_config(method: str, preset: str, overrides: list[str]) -> configs_lib.RunConfig:
@@ -70,9 +71,10 @@ def method_config(method: str, preset: str, overrides: list[str]) -> configs_lib
     base = configs_lib.get_config(preset)
     net = dataclasses.replace(base.train.network, **{f: getattr(cfg.train.network, f)
                                                      for f in METHOD_FIELDS_NETWORK})
-    env = dataclasses.replace(base.train.env, reward=dataclasses.replace(
-        base.train.env.reward, variant=cfg.train.env.reward.variant,
-        partial_grasp=cfg.train.env.reward.partial_grasp))
+    # The method's reward rules, with the preset's geometry (workspace, rotations, push length must match its world).
+    reward = dataclasses.replace(cfg.train.env.reward, **{f: getattr(base.train.env.reward, f)
+                                                         for f in REWARD_GEOMETRY_FIELDS})
+    env = dataclasses.replace(base.train.env, reward=reward)
     train = dataclasses.replace(base.train, network=net, env=env,
                                 grasping_only=cfg.train.grasping_only)
     cfg = dataclasses.replace(base, name=cfg.name, train=train)

@@ -35,7 +35,13 @@ def test_networks_breakdown_times_each_part_of_the_acting_pass(tmp_path):
   assert set(parts) == {"rotate_in_ms", "rotate_back_ms", "trunks_heads_as_configured_ms", "trunks_heads_no_cam_ms",
                         "trunks_heads_no_norm_ms", "trunks_heads_no_norm_no_cam_ms"}
   assert all(ms > 0 for ms in parts.values())
-  assert figures["rotation_resample_ms_per_call"] == round(parts["rotate_in_ms"] + parts["rotate_back_ms"], 3)
+  # The parts are rounded to 3 decimals each, the sum before rounding.
+  assert abs(figures["rotation_resample_ms_per_call"] - parts["rotate_in_ms"] - parts["rotate_back_ms"]) <= 0.002
   assert set(figures["breakdown_shares"]) == {"rotation", "trunks_heads", "norm_of_trunks_heads",
                                               "cam_of_trunks_heads"}
   assert "sgd_ms_per_step" not in figures
+  # Each variant is the network it names: CAM and the norms carry parameters, so removing them removes those.
+  params = figures["breakdown_params"]
+  assert params["as_configured"] == figures["params"]
+  assert params["no_norm_no_cam"] < min(params["no_cam"], params["no_norm"])
+  assert max(params["no_cam"], params["no_norm"]) < params["as_configured"]

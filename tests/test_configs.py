@@ -121,6 +121,17 @@ def test_a_setting_added_since_counts_with_the_value_the_code_had_before_it(tmp_
   assert evaluate.load_run_config(str(tmp_path), log=lambda s: None).train.network.streams == "joint"
 
 
+def test_a_run_from_before_touch_needs_change_had_gits_push_touch_reward():
+  """A stored run without ``train.env.reward.touch_needs_change`` paid a push through the target without a scene
+  change: it is the same config while today's default is False, and another one under a config that sets True."""
+  stored = json.loads(json.dumps(configs.to_dict(configs.get_config("ours"))))
+  del stored["train"]["env"]["reward"]["touch_needs_change"]
+  current = json.loads(json.dumps(configs.to_dict(configs.get_config("ours"))))
+  assert configs.changed_since(stored, current) == [] and configs.added_since(stored, current) == []
+  current["train"]["env"]["reward"]["touch_needs_change"] = True
+  assert configs.changed_since(stored, current) == [("train.env.reward.touch_needs_change", False, True)]
+
+
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")
 
 

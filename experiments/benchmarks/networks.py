@@ -96,6 +96,7 @@ def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtyp
 
   from networks import rotation
   from networks.q_maps import QMapModel, make_q_network, normalise_inputs
+  from networks.resnet import count_params
 
   b, r, n, p, f = args.batch, cfg.num_rotations, args.resolution, net.padded_size, net.feature_size
   angles = jnp.broadcast_to(rotation.rotation_angles(jnp.arange(r), r), (b, r))
@@ -108,11 +109,14 @@ def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtyp
   def rotate_back(push, grasp):
     return tuple(rotation.unrotate_crop_upsample(m, angles, (n, n), p, cfg.stride) for m in (push, grasp))
 
-  rotate_in = jax.jit(rotate_in)
+  # Compiled before timing, so that no compile lands in a measurement even with --warmup 0.
+  rotate_in = jax.jit(rotate_in).lower(*obs).compile()
   canvases = jax.block_until_ready(rotate_in(*obs))
   maps = jax.random.normal(jax.random.PRNGKey(0), (2, b, r, f, f), jnp.float32)
+  maps = (maps[0], maps[1])
+  rotate_back = jax.jit(rotate_back).lower(*maps).compile()
   parts = {"rotate_in_ms": _time(rotate_in, obs, args.iters, args.warmup) * 1e3,
-           "rotate_back_ms": _time(jax.jit(rotate_back), (maps[0], maps[1]), args.iters, args.warmup) * 1e3}
+           "rotate_back_ms": _time(rotate_back, maps, args.iters, args.warmup) * 1e3}
   out: dict[str, Any] = {"rotation_resample_ms_per_call": round(parts["rotate_in_ms"] + parts["rotate_back_ms"], 3)}
   _say(dtype, f"rotation resampling: in {parts['rotate_in_ms']:.2f} ms, back {parts['rotate_back_ms']:.2f} ms "
               f"per call")
@@ -125,8 +129,10 @@ def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtyp
     variants["no_norm"] = dataclasses.replace(cfg, norm="none")
     if cfg.cam:
       variants["no_norm_no_cam"] = dataclasses.replace(cfg, norm="none", cam=False)
+  params = {}
   for name, vcfg in variants.items():
     variables = jax.jit(make_q_network(vcfg, n).init)(jax.random.PRNGKey(1234))
+    params[name] = count_params(variables["params"])
     model = QMapModel(vcfg)
     forward = jax.jit(lambda v, x, model=model: model.apply(v, x, False))
     t0 = time.perf_counter()
@@ -145,6 +151,7 @@ def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtyp
   if "no_cam" in variants:
     shares["cam_of_trunks_heads"] = 1.0 - parts["trunks_heads_no_cam_ms"] / full
   out["breakdown_ms_per_call"] = {k: round(v, 3) for k, v in parts.items()}
+  out["breakdown_params"] = params
   out["breakdown_shares"] = {k: round(v, 4) for k, v in shares.items()}
   out["breakdown_note"] = ("shares of the acting pass (infer_ms_per_call) for rotation and trunks_heads; norm / cam "
                            "shares are what removing them saves of trunks_heads; parts are separate programs, so "
@@ -283,6 +290,7 @@ def run(args: argparse.Namespace) -> dict:
       results[dtype] = _bench_dtype(args, dtype, device)
   return {
       "config": {"arch": args.arch, "resolution": args.resolution, "batch": args.batch, "iters": args.iters,
+                 "warmup": args.warmup,
                  "output_stride": args.output_stride, "norm": args.norm, "head": args.head,
                  "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "streams": args.streams,
                  "fp32_precision": args.fp32_precision, "breakdown": args.breakdown},

@@ -2,8 +2,9 @@
 
 Two named reward schemes (`RewardConfig.variant`):
 
-* ``"dense"`` — the paper's reward, with GIT's definitions and the paper's
-  values (spec: push_grasp.md, "Dense reward"):
+* ``"dense"`` — the paper's reward: the paper's values, GIT's definitions
+  except where the two flags below say otherwise (spec: push_grasp.md, "Dense
+  reward"):
 
   - push whose line crosses the target by more than ~1 cm
     (`push_touched_target`): 0.25 (`RewardWeights.push_touch`); with
@@ -30,14 +31,16 @@ Two named reward schemes (`RewardConfig.variant`):
     hard scenarios, no pushes, 75 % of trials ended repeating a grasp that
     changed nothing; 18.8 % target success); with ``"non_target_grasped"`` a
     failed grasp earns 0 and taking a neighbour out earns 0.5, and the same
-    schedule reached 61-66 % (README, "GPU results").
+    schedule, with pyramidal friction cones as well, reached 61-66 % (README,
+    "GPU results"; which of the two changes did it is not yet measured).
 
   - `RewardConfig.touch_needs_change`: the same trap for pushes. GIT pays a
     push whose line crosses the target even when nothing moved (it ran into a
     wall, or passed over the target), so repeating it is worth
     0.25 / (1 - 0.5) = 0.5; with the flag (see its default) such a push earns
     nothing: the touch must come with a scene change (VPG's change detection
-    below).
+    below: anything in the scene, not necessarily the target, moved), and the
+    `push_touched_target` flag means the same.
   - anything else: 0.
 
 * ``"sparse"`` — VPG-Target's: a push that changes the scene (VPG's change
@@ -94,7 +97,7 @@ class RewardConfig:
   """Static reward settings (the variant and the detection thresholds).
 
   Attributes:
-    variant: "dense" (paper / GIT) or "sparse" (VPG-Target).
+    variant: "dense" (the paper's) or "sparse" (VPG-Target).
     partial_grasp: which grasp gets `RewardWeights.partial_grasp` in the dense
       variant: "non_target_grasped" (default; see the module docstring for
       why), "lands_on_target" (GIT's) or "either".
