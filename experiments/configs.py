@@ -219,10 +219,11 @@ def vpg_target() -> RunConfig:
 
 
 def git() -> RunConfig:
-  """Baseline GIT-style: dense reward with GIT's own 0.5 case (a grasp landing on the target, not the library's
-  default of a neighbour grasped), one DenseNet-121 shared by both primitives on colour + depth + target mask,
-  GIT's 3x3 heads."""
-  train = _paper_train(env=_paper_env(**{"reward.partial_grasp": "lands_on_target"}),
+  """Baseline GIT-style: dense reward with GIT's own rules (0.5 for a grasp landing on the target, not the library's
+  default of a neighbour grasped; 0.25 for a push through the target, moved or not), one DenseNet-121 shared by
+  both primitives on colour + depth + target mask, GIT's 3x3 heads."""
+  train = _paper_train(env=_paper_env(**{"reward.partial_grasp": "lands_on_target",
+                                         "reward.touch_needs_change": False}),
                        network=_paper_net(arch="densenet121", cam=False, shared_trunk=True, head="git"))
   return dataclasses.replace(paper(), name="git", train=train)
 

@@ -123,13 +123,15 @@ def test_a_setting_added_since_counts_with_the_value_the_code_had_before_it(tmp_
 
 def test_a_run_from_before_touch_needs_change_had_gits_push_touch_reward():
   """A stored run without ``train.env.reward.touch_needs_change`` paid a push through the target without a scene
-  change: it is the same config while today's default is False, and another one under a config that sets True."""
+  change: under today's default (True) it is another config (refused on resume, naming the key), and the same one
+  again with the flag set False."""
   stored = json.loads(json.dumps(configs.to_dict(configs.get_config("ours"))))
   del stored["train"]["env"]["reward"]["touch_needs_change"]
   current = json.loads(json.dumps(configs.to_dict(configs.get_config("ours"))))
-  assert configs.changed_since(stored, current) == [] and configs.added_since(stored, current) == []
-  current["train"]["env"]["reward"]["touch_needs_change"] = True
+  assert current["train"]["env"]["reward"]["touch_needs_change"] is True
   assert configs.changed_since(stored, current) == [("train.env.reward.touch_needs_change", False, True)]
+  current["train"]["env"]["reward"]["touch_needs_change"] = False
+  assert configs.changed_since(stored, current) == [] and configs.added_since(stored, current) == []
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")

@@ -28,9 +28,10 @@ def test_method_configs_keep_their_method_at_the_preset_scale():
   assert not cfgs["vpg_target"].train.network.cam and cfgs["vpg_target"].train.env.reward.variant == "sparse"
   assert cfgs["vpg_target"].train.network.streams == "colour_depth"  # VPG's colour and depth trunks
   assert cfgs["git"].train.network.shared_trunk and cfgs["git"].train.network.head == "git"
-  # GIT keeps its own 0.5 grasp case at every scale; the others have the library's default.
-  assert cfgs["git"].train.env.reward.partial_grasp == "lands_on_target"
-  assert {cfgs[m].train.env.reward.partial_grasp for m in cfgs if m != "git"} == {"non_target_grasped"}
+  # GIT keeps its own reward rules at every scale; the others have the library's defaults.
+  rules = {m: (c.train.env.reward.partial_grasp, c.train.env.reward.touch_needs_change) for m, c in cfgs.items()}
+  assert rules.pop("git") == ("lands_on_target", False)
+  assert set(rules.values()) == {("non_target_grasped", True)}
   assert not cfgs["ablation_dense_no_attention"].train.network.cam
   assert cfgs["ablation_dense_no_attention"].train.env.reward.variant == "dense"
   assert cfgs["ablation_neither"].train.env.reward.variant == "sparse"

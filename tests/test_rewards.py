@@ -105,7 +105,8 @@ def test_push_touch_needing_a_change():
   before = _maps(SCENE, TARGET)
   moved = _maps([(100, 125, 110, 135, 0.05)], (100, 125, 110, 135))
   through = Action(PUSH, 0, 112, 80)
-  needs = rw.RewardConfig(touch_needs_change=True)
+  needs = rw.RewardConfig()  # the default
+  assert needs.touch_needs_change
   r, f = _reward(before, before, through, cfg=needs)  # nothing moved
   assert f["push_target_pixels"] > 5 and not f["scene_changed"]
   assert not f["push_touched_target"] and r == 0.0
@@ -209,7 +210,7 @@ def test_weights_are_traced_and_vmappable():
   stack = jax.tree_util.tree_map(lambda *x: jnp.stack(x), before, before)
   r, _ = jax.vmap(rw.compute_reward, in_axes=(0, 0, 0, 0, 0, None, None))(
       stack, stack, actions, jnp.array([False, False]), jnp.array([False, False]),
-      rw.RewardWeights(), rw.RewardConfig(partial_grasp="lands_on_target"))
+      rw.RewardWeights(), rw.RewardConfig(partial_grasp="lands_on_target", touch_needs_change=False))
   np.testing.assert_allclose(r, [0.25, 0.5])
 
 

@@ -34,11 +34,13 @@ Two named reward schemes (`RewardConfig.variant`):
     schedule, with pyramidal friction cones as well, reached 61-66 % (README,
     "GPU results"; which of the two changes did it is not yet measured).
 
-  - `RewardConfig.touch_needs_change`: the same trap for pushes. GIT pays a
-    push whose line crosses the target even when nothing moved (it ran into a
-    wall, or passed over the target), so repeating it is worth
-    0.25 / (1 - 0.5) = 0.5; with the flag (see its default) such a push earns
-    nothing: the touch must come with a scene change (VPG's change detection
+  - `RewardConfig.touch_needs_change` (default True since 2026-12-25): the
+    same trap for pushes. GIT pays a push whose line crosses the target even
+    when nothing moved (it ran into a wall, or passed over the target), so
+    repeating it is worth 0.25 / (1 - 0.5) = 0.5. A `cpu`-scale seed learned
+    exactly that (push Q 0.48, 13 pushes per hard trial, no target taken);
+    with the flag it took the target in 60 % of them (README, "Measured
+    results"). With the flag such a push earns nothing: the touch must come with a scene change (VPG's change detection
     below: anything in the scene, not necessarily the target, moved), and the
     `push_touched_target` flag means the same.
   - anything else: 0.
@@ -102,7 +104,8 @@ class RewardConfig:
       variant: "non_target_grasped" (default; see the module docstring for
       why), "lands_on_target" (GIT's) or "either".
     touch_needs_change: the dense variant's push-touch reward needs a scene
-      change as well (False: GIT's, the line crossing the target suffices).
+      change as well (default since 2026-12-25; False: GIT's, the line
+      crossing the target suffices).
     workspace_size: side of the heightmaps' workspace (m); sets the pixel size.
     num_rotations: K; rotation k points at k * 2 pi / K.
     push_length: push stroke (m).
@@ -120,7 +123,7 @@ class RewardConfig:
 
   variant: str = "dense"
   partial_grasp: str = "non_target_grasped"
-  touch_needs_change: bool = False
+  touch_needs_change: bool = True
   workspace_size: float = 0.448
   num_rotations: int = 16
   push_length: float = 0.1
