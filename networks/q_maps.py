@@ -300,14 +300,8 @@ class QNetwork:
                        "static_argnames='train'; under jax.vmap bind it first, functools.partial(..., train=True)): "
                        "it selects the normalisation mode at trace time")
     cfg = self.config
-    b, k = rotations.shape
-    n, p = self.heightmap_size, self.padded_size
     angles = rotation.rotation_angles(rotations, cfg.num_rotations)
-    raw = jnp.concatenate([colour.astype(jnp.float32), depth.astype(jnp.float32)[..., None],
-                           target_mask.astype(jnp.float32)[..., None]], axis=-1)
-    canvas = rotation.rotate_and_pad(raw, angles, p, cfg.rotation_padding)  # (B, K, P, P, 5)
-    # All B x K canvases go through the trunk as one batch: the big batched convs are what the GPU is fast at.
-    x = normalise_inputs(canvas).reshape(b * k, p, p, 5).astype(cfg.dtype)
+    x = self.rotated_canvases(colour, depth, target_mask, angles)
     mutable = ["batch_stats"] if (train and cfg.norm == "batch") else False
     if mutable:
       (push, grasp), updates = self.model.apply(variables, x, True, mutable=mutable)
@@ -315,13 +309,26 @@ class QNetwork:
     else:
       push, grasp = self.model.apply(variables, x, train)
       new_variables = variables
-    f = self.feature_size
+    return (self.maps_over_heightmap(push, angles), self.maps_over_heightmap(grasp, angles)), new_variables
 
-    def back(m: jax.Array) -> jax.Array:
-      m = m.astype(jnp.float32).reshape(b, k, f, f)
-      return rotation.unrotate_crop_upsample(m, angles, (n, n), p, cfg.stride)
+  def rotated_canvases(self, colour: jax.Array, depth: jax.Array, target_mask: jax.Array,
+                       angles: jax.Array) -> jax.Array:
+    """The trunk's input: the observations rotated by each of the (B, K) `angles` into P x P canvases, normalised,
+    as one (B * K, P, P, 5) batch in the compute dtype (the big batched convs are what the GPU is fast at)."""
+    b, k = angles.shape
+    p = self.padded_size
+    raw = jnp.concatenate([colour.astype(jnp.float32), depth.astype(jnp.float32)[..., None],
+                           target_mask.astype(jnp.float32)[..., None]], axis=-1)
+    canvas = rotation.rotate_and_pad(raw, angles, p, self.config.rotation_padding)  # (B, K, P, P, 5)
+    return normalise_inputs(canvas).reshape(b * k, p, p, 5).astype(self.config.dtype)
 
-    return (back(push), back(grasp)), new_variables
+  def maps_over_heightmap(self, cells: jax.Array, angles: jax.Array) -> jax.Array:
+    """(B * K, P/s, P/s) trunk Q cells of the canvases of `rotated_canvases` -> (B, K, H, W) float32 maps, each
+    rotated back, cropped to the heightmap and upsampled."""
+    b, k = angles.shape
+    f, n = self.feature_size, self.heightmap_size
+    m = cells.astype(jnp.float32).reshape(b, k, f, f)
+    return rotation.unrotate_crop_upsample(m, angles, (n, n), self.padded_size, self.config.stride)
 
   def apply(self, variables: dict, colour: jax.Array, depth: jax.Array,
             target_mask: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -95,24 +95,23 @@ def _acting_parts(args: argparse.Namespace, cfg: Any, net: Any, obs: tuple, dtyp
   import jax.numpy as jnp
 
   from networks import rotation
-  from networks.q_maps import QMapModel, make_q_network, normalise_inputs
+  from networks.q_maps import QMapModel, make_q_network
   from networks.resnet import count_params
 
-  b, r, n, p, f = args.batch, cfg.num_rotations, args.resolution, net.padded_size, net.feature_size
+  b, r, n, f = args.batch, cfg.num_rotations, args.resolution, net.feature_size
   angles = jnp.broadcast_to(rotation.rotation_angles(jnp.arange(r), r), (b, r))
 
+  # The acting pass's own two resampling steps (`QNetwork.apply_rotations`).
   def rotate_in(colour, depth, mask):
-    raw = jnp.concatenate([colour, depth[..., None], mask[..., None]], -1)
-    canvas = rotation.rotate_and_pad(raw, angles, p, cfg.rotation_padding)
-    return normalise_inputs(canvas).reshape(b * r, p, p, 5).astype(cfg.dtype)
+    return net.rotated_canvases(colour, depth, mask, angles)
 
   def rotate_back(push, grasp):
-    return tuple(rotation.unrotate_crop_upsample(m, angles, (n, n), p, cfg.stride) for m in (push, grasp))
+    return net.maps_over_heightmap(push, angles), net.maps_over_heightmap(grasp, angles)
 
   # Compiled before timing, so that no compile lands in a measurement even with --warmup 0.
   rotate_in = jax.jit(rotate_in).lower(*obs).compile()
   canvases = jax.block_until_ready(rotate_in(*obs))
-  maps = jax.random.normal(jax.random.PRNGKey(0), (2, b, r, f, f), jnp.float32)
+  maps = jax.random.normal(jax.random.PRNGKey(0), (2, b * r, f, f), jnp.float32)
   maps = (maps[0], maps[1])
   rotate_back = jax.jit(rotate_back).lower(*maps).compile()
   parts = {"rotate_in_ms": _time(rotate_in, obs, args.iters, args.warmup) * 1e3,
