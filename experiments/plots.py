@@ -3,6 +3,7 @@
 * ``learning_curves``: the paper's Figs. 5 / 9 / 10 from ``metrics.jsonl`` rows:
   grasp and target success rate (moving average over grasps), push ratio,
   predicted Q of the executed actions, and the Huber loss, against iteration.
+* ``compare_learning_curves``: several runs' curves in one figure (``experiments.compare``).
 * ``q_maps``: for a few scenes, the colour heightmap, the target mask and the
   push / grasp Q maps (max over rotations) with the greedy action marked.
 """
@@ -67,6 +68,38 @@ def learning_curves(rows: list[dict], path: str, title: str = "", window: int | 
   ax.set_xlabel("iteration")
   ax.legend()
   ax.set_title("loss (Fig. 10)")
+  if title:
+    fig.suptitle(title)
+  fig.tight_layout()
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+  return path
+
+
+def compare_learning_curves(runs: dict[str, list[dict]], path: str, window: int = 25, title: str = "") -> str:
+  """Several runs' learning curves in one figure (label -> metric rows); returns ``path``.
+
+  Four panels against iteration: grasp success, target grasps per grasp (both averaged over grasps, as the single
+  run's figure), the push ratio, and the predicted Q of the executed actions; each a trailing ``window``-iteration
+  moving average."""
+  if not runs or any(not rows for rows in runs.values()):
+    raise ValueError("every run to compare needs metric rows: train each at least one chunk first")
+  plt = _plt()
+  panels = (("grasp_success", "num_grasps", "grasp success"),
+            ("target_success", "num_grasps", "target grasps per grasp"),
+            ("push_ratio", None, "push ratio"),
+            ("predicted_q", None, "predicted Q of executed actions"))
+  fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
+  for ax, (key, weight, name) in zip(axes, panels):
+    for label, rows in runs.items():
+      it = np.array([r["iteration"] for r in rows])
+      weights = None if weight is None else np.array([r[weight] for r in rows])
+      ax.plot(it, moving_average(np.array([r[key] for r in rows]), weights, window), label=label)
+    ax.set_xlabel("iteration (actions per scene)")
+    ax.set_title(f"{name}\n(moving avg, {window} it)", fontsize=10)
+    if key != "predicted_q":
+      ax.set_ylim(-0.02, 1.02)
+  axes[0].legend(fontsize=8)
   if title:
     fig.suptitle(title)
   fig.tight_layout()

@@ -31,8 +31,9 @@ Two named reward schemes (`RewardConfig.variant`):
     hard scenarios, no pushes, 75 % of trials ended repeating a grasp that
     changed nothing; 18.8 % target success); with ``"non_target_grasped"`` a
     failed grasp earns 0 and taking a neighbour out earns 0.5, and the same
-    schedule, with pyramidal friction cones as well, reached 61-66 % (README,
-    "GPU results"; which of the two changes did it is not yet measured).
+    schedule, with pyramidal friction cones as well, reached 61-66 %. The
+    A/B with pyramidal cones in both and nothing else changed: GIT's rule
+    15-17.5 % (README, "GPU results"), so the rule made the difference.
 
   - `RewardConfig.touch_needs_change` (default True since 2026-12-25): the
     same trap for pushes. GIT pays a push whose line crosses the target even

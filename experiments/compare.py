@@ -1,0 +1,154 @@
+"""Compare training runs: ``python -m experiments.compare RUN_DIR RUN_DIR [...] --out FIG.png``.
+
+For an A/B of two settings (a reward rule, a learning rate) the questions are always the same: what differs between
+the runs' configs, and how do their curves compare at the same iteration. This prints both, from each run folder's
+``config.json`` and ``metrics.jsonl`` (what ``experiments.train`` writes), and saves the runs' learning curves in one
+figure (``plots.compare_learning_curves``). With ``--eval LABEL=FILE.json`` (an ``experiments.evaluate`` result,
+repeatable) the table gains those evaluations' target success, each at its checkpoint's iteration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from experiments import configs as configs_lib
+from experiments import plots
+
+CONFIG = "config.json"
+METRICS = "metrics.jsonl"
+
+
+def load_run(folder: str) -> tuple[dict, list[dict]]:
+  """A run folder's config and metric rows; a clear error where it is not a training run's folder."""
+  for name in (CONFIG, METRICS):
+    if not os.path.isfile(os.path.join(folder, name)):
+      raise FileNotFoundError(f"{folder} has no {name}: pass the folder that `python -m experiments.train --out` "
+                              "wrote (it holds config.json and metrics.jsonl)")
+  with open(os.path.join(folder, CONFIG)) as f:
+    config = json.load(f)
+  rows = []
+  with open(os.path.join(folder, METRICS)) as f:
+    for n, line in enumerate(f, 1):
+      if line.strip():
+        try:
+          rows.append(json.loads(line))
+        except json.JSONDecodeError as e:
+          raise ValueError(f"{folder}/{METRICS} line {n} is not JSON ({e.msg}); a run killed mid-write leaves a "
+                           "torn last line: resume the run (it rewrites metrics from its checkpoint) or delete "
+                           "the line") from None
+  if not rows:
+    raise ValueError(f"{folder}/{METRICS} is empty: train at least one chunk first")
+  return config, rows
+
+
+def _flatten(tree: Any, prefix: str = "") -> dict[str, Any]:
+  if isinstance(tree, dict):
+    out = {}
+    for k, v in tree.items():
+      if k == "_type":
+        continue
+      out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+  return {prefix: tree}
+
+
+_ABSENT = "(absent: the run predates the setting)"
+
+
+def config_differences(configs: list[dict]) -> dict[str, list[Any]]:
+  """Dotted config keys whose values differ between the runs, each with every run's value.
+
+  A setting added to the code after a run was written counts with the value the code had before it
+  (`configs.BEFORE_ADDED`), else as ``(absent)``. The run's name is left out: it names the config, not a setting."""
+  flat = [_flatten(configs_lib.as_before_added(c)) for c in configs]
+  keys = sorted(set().union(*flat) - {"name"})
+  return {k: [f.get(k, _ABSENT) for f in flat] for k in keys if len({json.dumps(f.get(k, _ABSENT)) for f in flat}) > 1}
+
+
+def _window_mean(rows: list[dict], key: str, done: int, window: int, weight: str | None = None) -> float:
+  """Mean of ``key`` over the last ``window`` of the first ``done`` iterations, weighted by ``weight``.
+
+  Counts are 1-based, as a checkpoint's iteration (``done`` = 120: rows with ``iteration`` 95-119, 0-based)."""
+  sel = [r for r in rows if done - window <= r["iteration"] < done]
+  if not sel:
+    return float("nan")
+  values = np.array([r[key] for r in sel], float)
+  weights = np.ones_like(values) if weight is None else np.array([r[weight] for r in sel], float)
+  return float(np.sum(values * weights) / np.sum(weights)) if np.sum(weights) > 0 else float("nan")
+
+
+def summary_table(labels: list[str], runs: list[list[dict]], window: int, at: int | None = None,
+                  evaluations: dict[str, dict] | None = None) -> str:
+  """Markdown table: each run's training rates over the last ``window`` of its first ``at`` iterations (default: as
+  many as every run has done, so that the rows compare), then any evaluations. Iterations count from 1, as a
+  checkpoint's."""
+  at = min(int(r[-1]["iteration"]) + 1 for r in runs) if at is None else at
+  lines = [f"Training metrics over iterations {max(1, at - window + 1)}-{at} (grasp rates weighted by grasps):", "",
+           "| run | iterations | grasp success | target grasps per grasp | push ratio | predicted Q | loss |",
+           "|---|---|---|---|---|---|---|"]
+  for label, rows in zip(labels, runs):
+    cells = [_window_mean(rows, "grasp_success", at, window, "num_grasps"),
+             _window_mean(rows, "target_success", at, window, "num_grasps"),
+             _window_mean(rows, "push_ratio", at, window), _window_mean(rows, "predicted_q", at, window),
+             _window_mean(rows, "loss", at, window)]
+    lines.append(f"| {label} | {int(rows[-1]['iteration']) + 1} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
+  if evaluations:
+    lines += ["", "| evaluation | checkpoint iteration | trials | target success | mean actions | pushes / trial |",
+              "|---|---|---|---|---|---|"]
+    for label, ev in evaluations.items():
+      o, scenarios = ev["overall"], ev.get("scenarios", {})
+      lines.append(f"| {label} | {ev.get('iteration', '?')} | {len(scenarios)} scenarios, {o['trials']} trials "
+                   f"| {100 * o['success_rate']:.1f} % | {o['mean_actions']:.2f} | {o['pushes_per_trial']:.2f} |")
+  return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> dict:
+  p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  p.add_argument("runs", nargs="+", help="run folders (each with config.json and metrics.jsonl)")
+  p.add_argument("--labels", help="comma-separated labels, one per run (default: the folder names, or the paths "
+                                   "where two share a name)")
+  p.add_argument("--out", help="figure path (PNG); omitted: print only")
+  p.add_argument("--window", type=int, default=25, help="moving-average window, iterations (default 25)")
+  p.add_argument("--at", type=int, help="the table's last iteration, counted from 1 (default: the last one all runs reached)")
+  p.add_argument("--eval", action="append", default=[], metavar="LABEL=FILE.json",
+                 help="an experiments.evaluate result to list (repeatable)")
+  args = p.parse_args(argv)
+  if args.labels:
+    labels = args.labels.split(",")
+  else:  # the folder names, or the paths as given where two folders share a name
+    names = [os.path.basename(os.path.normpath(r)) for r in args.runs]
+    labels = names if len(set(names)) == len(names) else list(args.runs)
+  if len(labels) != len(args.runs):
+    p.error(f"--labels gives {len(labels)} labels for {len(args.runs)} runs: give one per run")
+  if args.window < 1:
+    p.error(f"--window must be >= 1, got {args.window}")
+  evaluations = {}
+  for item in args.eval:
+    label, sep, path = item.partition("=")
+    if not sep or not path:
+      p.error(f"--eval {item!r}: write LABEL=FILE.json")
+    with open(path) as f:
+      evaluations[label] = json.load(f)
+  loaded = [load_run(r) for r in args.runs]
+  configs, runs = [c for c, _ in loaded], [m for _, m in loaded]
+  diff = config_differences(configs)
+  print("Config differences:" if diff else "The configs are identical.")
+  for key, values in diff.items():
+    print(f"  {key}: " + "  |  ".join(f"{lab}: {json.dumps(v) if v != _ABSENT else v}" for lab, v in zip(labels, values)))
+  table = summary_table(labels, runs, args.window, args.at, evaluations)
+  print()
+  print(table, end="")
+  if args.out:
+    plots.compare_learning_curves(dict(zip(labels, runs)), args.out, window=args.window)
+    print(f"figure: {args.out}")
+  return {"differences": diff, "table": table}
+
+
+if __name__ == "__main__":
+  main(sys.argv[1:])

@@ -1,0 +1,72 @@
+"""`experiments.compare`: config differences, the aligned table and the figure, from run folders on disk."""
+
+import json
+import os
+
+import pytest
+
+from experiments import compare
+from experiments import configs as configs_lib
+
+
+def _write_run(folder, config, rows):
+  os.makedirs(folder)
+  with open(os.path.join(folder, "config.json"), "w") as f:
+    json.dump(config, f)
+  with open(os.path.join(folder, "metrics.jsonl"), "w") as f:
+    f.writelines(json.dumps(r) + "\n" for r in rows)
+
+
+def _rows(n, grasp_success, num_grasps=10.0):
+  return [{"iteration": i, "grasp_success": grasp_success(i), "target_success": 0.1, "num_grasps": num_grasps,
+           "push_ratio": 0.2, "predicted_q": 0.5, "loss": 0.01} for i in range(n)]
+
+
+def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
+  base = configs_lib.to_dict(configs_lib.get_config("smoke"))
+  other = configs_lib.to_dict(configs_lib.get_config("smoke", ["hparams.learning_rate=3e-4",
+                                                              "train.env.reward.partial_grasp=lands_on_target"]))
+  # An old run folder: it predates the touch flag, which `BEFORE_ADDED` says was GIT's rule (False) then.
+  del other["train"]["env"]["reward"]["touch_needs_change"]
+  a, b = str(tmp_path / "a"), str(tmp_path / "b")
+  _write_run(a, base, _rows(30, lambda i: 0.5))
+  # b ran longer; its late rows must not enter a table that compares the runs at a's last iteration.
+  _write_run(b, other, _rows(30, lambda i: 0.2) + _rows(50, lambda i: 1.0)[30:])
+  evaluation = str(tmp_path / "eval.json")
+  with open(evaluation, "w") as f:
+    json.dump({"overall": {"trials": 40, "success_rate": 0.25, "mean_actions": 3.0, "pushes_per_trial": 0.5},
+               "scenarios": {"s1": {}, "s2": {}}, "iteration": 29}, f)
+  figure = str(tmp_path / "ab.png")
+
+  out = compare.main([a, b, "--labels", "A,B", "--window", "10", "--out", figure, "--eval", f"B@29={evaluation}"])
+
+  diff = out["differences"]
+  assert set(diff) == {"hparams.learning_rate", "train.env.reward.partial_grasp", "train.env.reward.touch_needs_change"}
+  assert diff["train.env.reward.partial_grasp"] == ["non_target_grasped", "lands_on_target"]
+  assert diff["train.env.reward.touch_needs_change"] == [True, False]
+  table = out["table"]
+  assert "iterations 21-30" in table
+  assert "| A | 30 | 0.500 |" in table and "| B | 50 | 0.200 |" in table
+  assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | 3.00 | 0.50 |" in table
+  assert os.path.getsize(figure) > 10_000
+  assert "train.env.reward.partial_grasp" in capsys.readouterr().out
+
+
+def test_window_mean_weights_by_grasps():
+  rows = [{"iteration": 0, "grasp_success": 1.0, "num_grasps": 3.0},
+          {"iteration": 1, "grasp_success": 0.0, "num_grasps": 1.0}]
+  assert compare._window_mean(rows, "grasp_success", 2, 2, "num_grasps") == pytest.approx(0.75)
+  assert compare._window_mean(rows, "grasp_success", 2, 2) == pytest.approx(0.5)
+
+
+def test_compare_refuses_what_is_not_a_run_folder(tmp_path):
+  with pytest.raises(FileNotFoundError, match="has no config.json"):
+    compare.load_run(str(tmp_path))
+  run = str(tmp_path / "torn")
+  _write_run(run, {"name": "smoke"}, _rows(2, lambda i: 0.5))
+  with open(os.path.join(run, "metrics.jsonl"), "a") as f:
+    f.write('{"iteration": 2, "gra')
+  with pytest.raises(ValueError, match="line 3 is not JSON"):
+    compare.load_run(run)
+  with pytest.raises(SystemExit):
+    compare.main([run, run, "--labels", "only-one"])
