@@ -123,12 +123,28 @@ pack() {
   tar czf "$OUT/results.tgz" -C "$WORK" --exclude='checkpoints' --exclude='*.ckpt*' --exclude='failure_*' . 2>/dev/null
 }
 
+# A signal to the script (the call's own `timeout`, Ctrl-C) stops the running stage and packs what every stage wrote
+# before exiting: on 2026-12-25 an outer `timeout 385` killed a call during its 375 s stage and nothing came back.
+# The stage runs in the background because bash runs a trap only once its foreground command has ended; `wait`
+# is interrupted at once.
+stage_pid=
+on_signal() {
+  echo "=== stopped by a signal $(date +%T): ending the running stage, packing what the stages wrote ==="
+  if [ -n "$stage_pid" ]; then kill -TERM "$stage_pid" 2>/dev/null; wait "$stage_pid" 2>/dev/null; fi
+  pack
+  exit 143
+}
+trap on_signal TERM INT
+
 stage() {  # stage NAME SECONDS CMD...
   local name=$1 secs=$2; shift 2
   echo "=== $name (limit ${secs}s) $(date +%T) ==="
   local t0=$(date +%s)
-  timeout "$secs" "$@" > "$WORK/$name.log" 2>&1
+  timeout "$secs" "$@" > "$WORK/$name.log" 2>&1 &
+  stage_pid=$!
+  wait "$stage_pid"
   local rc=$?
+  stage_pid=
   echo "=== $name rc=$rc in $(( $(date +%s) - t0 ))s ==="
   tail -n ${TAIL:-25} "$WORK/$name.log"
   pack
