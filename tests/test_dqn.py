@@ -426,3 +426,54 @@ def test_exploring_near_objects_trains_and_its_random_actions_start_by_an_object
         pushes += 1
         clear_pushes += int(distance > clearance_px)
   assert pushes > 0 and clear_pushes >= pushes / 2, (pushes, clear_pushes)
+
+
+def test_target_pushes_start_on_bare_table_behind_the_target_and_run_through_it():
+  h = w = 24
+  depth = np.zeros((2, h, w), np.float32)
+  mask = np.zeros((2, h, w), np.float32)
+  depth[0, 10:13, 10:13] = 0.03  # the target, with a neighbour pressed against its low-col side
+  mask[0, 10:13, 10:13] = 1.0
+  depth[0, 10:13, 7:10] = 0.03
+  depth[1, 5:8, 5:8] = 0.03  # scene 1: an object, but no target in view
+  draw = jax.jit(lambda k, rot: dqn.target_push_pixels(k, jnp.asarray(mask), jnp.asarray(depth), rot, 16, 1))
+  rows, cols = np.nonzero(depth[0] > dqn.OBJECT_MIN_HEIGHT)
+  for rotation in range(16):
+    d_row, d_col = (float(v) for v in dqn.push_direction_pixels(jnp.int32(rotation), 16))
+    start, has_target = draw(jax.random.PRNGKey(rotation), jnp.full((2,), rotation, jnp.int32))
+    assert bool(has_target[0]) and not bool(has_target[1])
+    r, c = divmod(int(start[0]), w)
+    # on bare table (nothing within one pixel), and the push line from it crosses the target
+    assert np.all(np.maximum(np.abs(rows - r), np.abs(cols - c)) > 1), (rotation, r, c)
+    line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(h + w)]
+    assert any(mask[0, y, x] > 0 for y, x in line if 0 <= y < h and 0 <= x < w), (rotation, r, c)
+  # Pushing along +col (rotation 0), the start lies behind the neighbour: the push drives it into the target.
+  start, _ = draw(jax.random.PRNGKey(0), jnp.zeros((2,), jnp.int32))
+  assert int(start[0]) % w < 7
+
+
+def test_exploratory_pushes_aimed_at_the_target_train_and_run_through_it(toy):
+  cfg, env, _, hp = toy
+  with pytest.raises(ValueError, match=r"explore_target_pushes .* must be in \[0, 1\]"):
+    dqn.validate_config(dataclasses.replace(cfg.train, explore_target_pushes=1.5), 1)
+  trainer = dqn.make_train(dataclasses.replace(cfg.train, explore_target_pushes=1.0), env=env)
+  state = trainer.init(jax.random.PRNGKey(6), hp)
+  state, metrics = trainer.run_chunk(state, hp)
+  assert np.all(np.isfinite(np.asarray(metrics["loss"])))
+  pushes = through = 0
+  for _ in range(8):  # epsilon 1: every action exploratory, every push aimed (state.action: the next action,
+    # chosen on state.env_state.obs)
+    state, _ = trainer.run_chunk(state, dqn.frozen_policy_hparams(hp, 1.0))
+    mask = np.asarray(state.env_state.obs.target_mask)
+    for b in range(mask.shape[0]):
+      r, c = int(state.action.row[b]), int(state.action.col[b])
+      h, w = mask[b].shape
+      # A target by the edge of the toy's 16 x 16 map may leave no bare pixel behind it: the walk then ends
+      # clipped to the border, off the line (`clear_push_starts`). Every other aimed push crosses the target.
+      if int(state.action.primitive[b]) != 0 or not mask[b].any() or r in (0, h - 1) or c in (0, w - 1):
+        continue
+      pushes += 1
+      d_row, d_col = (float(v) for v in dqn.push_direction_pixels(state.action.rotation[b], env.num_rotations))
+      line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(h + w)]
+      through += any(mask[b, y, x] > 0.5 for y, x in line if 0 <= y < h and 0 <= x < w)
+  assert pushes >= 2 and through == pushes, (pushes, through)

@@ -118,6 +118,15 @@ class TrainConfig:
       push_surface_margin``) and skims over; the pushes that change such a pile start outside it and run in.
     explore_push_clearance: how far (m, a square's half-side) an inward exploratory push starts from every object
       pixel; keep it above ``EnvConfig.push_surface_margin`` (1 cm) so that the push starts at table height.
+    explore_target_pushes: the share (0-1) of exploratory pushes aimed through the target: from a random target
+      pixel, walked back against the push's random direction to the first bare-table pixel (no object within
+      ``explore_push_clearance``, however far: ``target_push_pixels``), so that the push drives whatever stands
+      behind the target into it and the target along. 0 (default): none; the others stay as set above. Why:
+      with uniform exploratory pixels almost no push runs through the target, so the push map learns little but
+      gamma x the next state's value (~0.5 everywhere), while the scripted oracle shows that where no grasp
+      takes the target one push through it makes a grasp work, and earns the margin reward
+      (`experiments.scenario_oracle`, README). Exploratory grasps, the greedy choice and the targets are
+      unaffected.
     learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
       microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
       statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
@@ -145,6 +154,7 @@ class TrainConfig:
   explore_radius: float = 0.0
   explore_pushes_inward: bool = False
   explore_push_clearance: float = 0.015
+  explore_target_pushes: float = 0.0
 
   @property
   def num_chunks(self) -> int:
@@ -201,10 +211,23 @@ def inward_push_pixels(rng: jax.Array, depth: jax.Array, rotation: jax.Array, nu
   k_uniform, k_anchor = jax.random.split(rng)
   uniform = jax.random.randint(k_uniform, (n,), 0, h * w, dtype=jnp.int32)
   occupied = depth > OBJECT_MIN_HEIGHT
+  anchor = _random_object_pixels(k_anchor, occupied.reshape(n, -1))
+  start = clear_push_starts(anchor, depth, rotation, num_rotations, max_walk_px, clearance_px)
+  return jnp.where(occupied.reshape(n, -1).any(-1), start, uniform).astype(jnp.int32)
+
+
+def clear_push_starts(anchor: jax.Array, depth: jax.Array, rotation: jax.Array, num_rotations: int,
+                      max_walk_px: int, clearance_px: int) -> jax.Array:
+  """Flat start pixels (n,) of pushes of ``rotation`` (n,) that run over the flat pixels ``anchor`` (n,) of
+  ``depth`` (n, H, W): from each anchor, walking back against the push direction one pixel at a time for up to
+  ``max_walk_px``, the first pixel with no object pixel within the (2 c + 1)^2 square around it (c =
+  ``clearance_px``), so that the push starts on bare table; where none of the walk is clear, its end, clipped to
+  the map. (`inward_push_pixels` draws the anchors; `experiments.scenario_oracle` puts them on the target.)"""
+  n, h, w = depth.shape
+  occupied = depth > OBJECT_MIN_HEIGHT
   side = 2 * clearance_px + 1
   near_object = jax.lax.reduce_window(occupied.astype(jnp.float32), 0.0, jax.lax.max, (1, side, side),
                                       (1, 1, 1), "SAME") > 0
-  anchor = _random_object_pixels(k_anchor, occupied.reshape(n, -1))
   d_row, d_col = push_direction_pixels(rotation, num_rotations)
   steps = jnp.arange(max_walk_px + 1, dtype=jnp.float32)
   rows = jnp.round(anchor[:, None] // w - steps * d_row[:, None]).astype(jnp.int32)  # (n, max_walk_px + 1)
@@ -213,8 +236,19 @@ def inward_push_pixels(rng: jax.Array, depth: jax.Array, rotation: jax.Array, nu
   rows, cols = jnp.clip(rows, 0, h - 1), jnp.clip(cols, 0, w - 1)
   clear = inside & ~near_object[jnp.arange(n)[:, None], rows, cols]
   first = jnp.where(clear.any(-1), jnp.argmax(clear, -1), max_walk_px)
-  start = jnp.take_along_axis(rows * w + cols, first[:, None], -1)[:, 0]
-  return jnp.where(occupied.reshape(n, -1).any(-1), start, uniform).astype(jnp.int32)
+  return jnp.take_along_axis(rows * w + cols, first[:, None], -1)[:, 0]
+
+
+def target_push_pixels(rng: jax.Array, target_mask: jax.Array, depth: jax.Array, rotation: jax.Array,
+                       num_rotations: int, clearance_px: int) -> tuple[jax.Array, jax.Array]:
+  """Flat start pixels (n,) of pushes of ``rotation`` (n,) through a random target pixel of each ``target_mask``
+  (n, H, W), each on the first bare-table pixel behind it (`clear_push_starts`, walking up to H + W pixels), and
+  whether each map shows any target pixel (where none does, the start is meaningless)."""
+  n, h, w = depth.shape
+  on_target = target_mask.reshape(n, -1) > 0.5
+  anchor = _random_object_pixels(rng, on_target)
+  start = clear_push_starts(anchor, depth, rotation, num_rotations, h + w, clearance_px)
+  return start.astype(jnp.int32), on_target.any(-1)
 
 
 def explore_radius_pixels(explore_radius: float, pixel_size: float) -> int:
@@ -246,6 +280,9 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
   if not config.explore_radius >= 0:
     raise ValueError(f"explore_radius must be >= 0 metres (0: uniform exploratory pixels), got "
                      f"{config.explore_radius!r}")
+  if not 0.0 <= config.explore_target_pushes <= 1.0:
+    raise ValueError(f"explore_target_pushes is the share of exploratory pushes aimed through the target: it must "
+                     f"be in [0, 1], got {config.explore_target_pushes!r}")
   if config.explore_pushes_inward and not config.explore_radius > 0:
     raise ValueError("explore_pushes_inward needs explore_radius > 0 (the farthest, in metres, an inward push may "
                      f"start from its object), got explore_radius={config.explore_radius!r}; e.g. set "
@@ -578,12 +615,13 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     """Both maps, all rotations: (q_push, q_grasp) each (N, R, H, W)."""
     return network.apply(variables(params, net_state), colour, depth, mask)
 
-  def choose(q_push, q_grasp, rng, epsilon, recent, depth):
+  def choose(q_push, q_grasp, rng, epsilon, recent, depth, target_mask):
     """Epsilon-greedy over (primitive, rotation, pixel); returns (action, value, max_q).
 
     The greedy choice skips repeats (``avoid_repeats``) of ``recent``'s actions (None: nothing tried yet);
-    ``value`` and ``max_q`` are the unmasked maps'. ``depth`` (n, H, W): the heightmaps the maps were computed
-    on (``explore_radius`` draws exploratory pixels near their objects)."""
+    ``value`` and ``max_q`` are the unmasked maps'. ``depth``, ``target_mask`` (n, H, W): the heightmaps the maps
+    were computed on (``explore_radius`` draws exploratory pixels near their objects, ``explore_target_pushes``
+    aims exploratory pushes through the target)."""
     n = q_push.shape[0]
     flat_p = q_push.reshape(n, -1)
     flat_g = q_grasp.reshape(n, -1)
@@ -606,6 +644,13 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       rand_idx = rand_rotation * (H * W) + rand_pixel
     else:
       rand_idx = jax.random.randint(k_i, (n,), 0, R * H * W, dtype=jnp.int32)
+    if config.explore_target_pushes > 0 and not config.grasping_only:
+      rand_rotation = rand_idx // (H * W)
+      through_target, has_target = target_push_pixels(jax.random.fold_in(k_i, 3), target_mask, depth,
+                                                      rand_rotation, R, clearance_px)
+      aimed = ((rand_prim == 0) & has_target
+               & (jax.random.uniform(jax.random.fold_in(k_i, 4), (n,)) < config.explore_target_pushes))
+      rand_idx = jnp.where(aimed, rand_rotation * (H * W) + through_target, rand_idx)
     explore = jax.random.uniform(k_e, (n,)) < epsilon
     prim = jnp.where(explore, rand_prim, greedy_prim)
     idx = jnp.where(explore, rand_idx, greedy_idx)
@@ -697,7 +742,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     qp, qg = q_maps(params, net_state, colour, depth, mask)
     recent = repeats.init(B, repeats.memory_for(env))
     # Nothing has been tried on fresh scenes, so the first choice needs no exclusion masks.
-    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), None, depth)
+    action, value, _ = choose(qp, qg, k_act, epsilon_at(hparams, jnp.int32(0)), None, depth, mask)
     one_obs = replay_lib.compress_obs(colour[0], depth[0], mask[0])
     example = replay_lib.Transition(
         obs_tm1=one_obs, primitive=jnp.int32(0), rotation=jnp.int32(0), row=jnp.int32(0), col=jnp.int32(0),
@@ -756,6 +801,13 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
           target_success=jnp.sum(jnp.asarray(info["target_grasped"], jnp.float32) * grasp) / jnp.maximum(n_grasp, 1.0),
           num_grasps=n_grasp,
           push_ratio=jnp.mean(push),
+          # Of the pushes: how many ran through the target (and changed the scene, under touch_needs_change), and
+          # how many freed margin around it; with uniform exploratory pixels both stay near 0 (a world without
+          # the flags reports 0).
+          push_touch=jnp.sum(jnp.asarray(info.get("push_touched_target", 0.0), jnp.float32) * push)
+          / jnp.maximum(jnp.sum(push), 1.0),
+          push_margin=jnp.sum(jnp.asarray(info.get("margin_increased", 0.0), jnp.float32) * push)
+          / jnp.maximum(jnp.sum(push), 1.0),
           episodes_done=jnp.sum(done.astype(jnp.float32)),
           episode_return=jnp.sum(jnp.where(done, jnp.asarray(info["episode_return"], jnp.float32), 0.0))
           / jnp.maximum(jnp.sum(done.astype(jnp.float32)), 1.0),
@@ -768,7 +820,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
       # Q maps of the next acting heightmaps: next action + bootstrap for the new transitions.
       colour_n, depth_n, mask_n = obs_arrays(next_state.obs)
       qp, qg = q_maps(rs.params, rs.net_state, colour_n, depth_n, mask_n)
-      next_action, next_value, max_q = choose(qp, qg, k_act, eps, recent, depth_n)
+      next_action, next_value, max_q = choose(qp, qg, k_act, eps, recent, depth_n, mask_n)
       if config.target_network != "none":
         tqp, tqg = q_maps(rs.target_params, rs.net_state, colour_n, depth_n, mask_n)
         max_q = jnp.max(tqg.reshape(B, -1), -1)
