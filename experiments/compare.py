@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
                  help="an experiments.evaluate result to list (repeatable)")
   args = p.parse_args(argv)
   if args.labels:
-    labels = args.labels.split(",")
+    labels = [label.strip() for label in args.labels.split(",")]
   else:  # the folder names, or the paths as given where two folders share a name
     names = [os.path.basename(os.path.normpath(r)) for r in args.runs]
     labels = names if len(set(names)) == len(names) else list(args.runs)
@@ -128,14 +128,24 @@ def main(argv: list[str] | None = None) -> dict:
     p.error(f"--labels gives {len(labels)} labels for {len(args.runs)} runs: give one per run")
   if args.window < 1:
     p.error(f"--window must be >= 1, got {args.window}")
+  if args.at is not None and args.at < 1:
+    p.error(f"--at counts iterations from 1, got {args.at}")
   evaluations = {}
   for item in args.eval:
     label, sep, path = item.partition("=")
     if not sep or not path:
       p.error(f"--eval {item!r}: write LABEL=FILE.json")
-    with open(path) as f:
-      evaluations[label] = json.load(f)
+    if label in evaluations:
+      p.error(f"--eval label {label!r} is given twice: give each evaluation its own label")
+    try:
+      with open(path) as f:
+        evaluations[label] = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+      p.error(f"--eval {label}: cannot read {path} ({e}); pass an experiments.evaluate result JSON")
   loaded = [load_run(r) for r in args.runs]
+  if args.at is not None and args.at > min(int(m[-1]["iteration"]) + 1 for _, m in loaded):
+    p.error(f"--at {args.at} is past the end of a run ({min(int(m[-1]['iteration']) + 1 for _, m in loaded)} "
+            "iterations): the rows would not compare; pick at most that")
   configs, runs = [c for c, _ in loaded], [m for _, m in loaded]
   diff = config_differences(configs)
   print("Config differences:" if diff else "The configs are identical.")

@@ -459,7 +459,10 @@ def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, An
 # the key was trained this way, not with today's value (an old `vpg_target` had one joint trunk per network).
 BEFORE_ADDED: dict[str, Any] = {"train.network.streams": "joint",
                                  # GIT's push-touch reward, the only one before the flag (c8046b7).
-                                 "train.env.reward.touch_needs_change": False}
+                                 "train.env.reward.touch_needs_change": False,
+                                 # No aimed exploratory pushes before the option (1270ac1).
+                                 "train.explore_target_pushes": 0.0,
+                                 "train.explore_target_push_reach": 0.08}
 
 
 def as_before_added(stored: Any) -> Any:

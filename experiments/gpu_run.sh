@@ -128,13 +128,18 @@ pack() {
 # The stage runs in the background because bash runs a trap only once its foreground command has ended; `wait`
 # is interrupted at once.
 stage_pid=
-on_signal() {
+on_signal() {  # on_signal EXIT_CODE
   echo "=== stopped by a signal $(date +%T): ending the running stage, packing what the stages wrote ==="
-  if [ -n "$stage_pid" ]; then kill -TERM "$stage_pid" 2>/dev/null; wait "$stage_pid" 2>/dev/null; fi
+  if [ -n "$stage_pid" ]; then
+    kill -TERM "$stage_pid" 2>/dev/null
+    for _ in 1 2 3 4 5 6 7 8 9 10; do kill -0 "$stage_pid" 2>/dev/null || break; sleep 1; done
+    kill -KILL "$stage_pid" 2>/dev/null
+  fi
   pack
-  exit 143
+  exit "$1"
 }
-trap on_signal TERM INT
+trap 'on_signal 143' TERM
+trap 'on_signal 130' INT
 
 stage() {  # stage NAME SECONDS CMD...
   local name=$1 secs=$2; shift 2

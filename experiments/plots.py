@@ -92,10 +92,10 @@ def compare_learning_curves(runs: dict[str, list[dict]], path: str, window: int 
   fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8))
   for ax, (key, weight, name) in zip(axes, panels):
     for label, rows in runs.items():
-      it = np.array([r["iteration"] for r in rows])
+      it = np.array([r["iteration"] for r in rows]) + 1  # iterations done, as checkpoints and the table count
       weights = None if weight is None else np.array([r[weight] for r in rows])
       ax.plot(it, moving_average(np.array([r[key] for r in rows]), weights, window), label=label)
-    ax.set_xlabel("iteration (actions per scene)")
+    ax.set_xlabel("iterations done (actions per scene)")
     ax.set_title(f"{name}\n(moving avg, {window} it)", fontsize=10)
     if key != "predicted_q":
       ax.set_ylim(-0.02, 1.02)

@@ -9,8 +9,9 @@ evaluator's own small random shift and turn of every object), it runs, by physic
 * **one push, then a grasp**: 16 pushes, one per rotation, each aimed through the target's centre and starting on
   bare table: walking back from the centre against the push direction to the first pixel with no object within
   ``--clearance`` (as the trainer's inward exploratory pushes, `dqn.clear_push_starts`), so that in a tight pile
-  the push starts behind the neighbours and drives them (a push started on top of them would skim over); it runs
-  the world's push stroke from there. After each, the 8 grasps above on the new target centre. Does any push make a grasp work, and what
+  the push starts behind the neighbours and drives them (a push started on top of them would skim over). The walk
+  goes at most the world's push stroke (0.1 m), so that the push reaches the centre; where no pixel that close is
+  clear it starts at the walk's end. After each push, the 8 grasps above on the new target centre. Does any push make a grasp work, and what
   dense reward did the world give the pushes that did?
 
 The trials of one scenario run as one ``jit(vmap(...))`` (8 + 16 + 16 x 8 = 152 primitives per trial), all
@@ -68,6 +69,8 @@ def make_oracle(env: Any, position_jitter: float, yaw_jitter: float, clearance: 
   axes = jnp.arange(k // 2, dtype=jnp.int32)
   push_rotations = jnp.arange(k, dtype=jnp.int32)
   clearance_px = int(math.ceil(clearance / float(env.pixel_size) - 1e-6))
+  # A push starts at most its stroke behind the target's centre, so that it reaches the centre.
+  reach_px = int(env.config.primitives.push_length / float(env.pixel_size))
   res = env.heightmap_size
 
   def pixel(value):
@@ -86,7 +89,7 @@ def make_oracle(env: Any, position_jitter: float, yaw_jitter: float, clearance: 
     rc, cc, _ = target_centre(state.obs.target_mask)
     anchor = jnp.full_like(push_rotations, pixel(rc) * res + pixel(cc))
     depth = jnp.broadcast_to(state.obs.depth, (k,) + state.obs.depth.shape)
-    start = dqn.clear_push_starts(anchor, depth, push_rotations, k, 2 * res, clearance_px)
+    start = dqn.clear_push_starts(anchor, depth, push_rotations, k, reach_px, clearance_px)
     actions = env.Action(primitive=jnp.full_like(push_rotations, primitives_lib.PUSH), rotation=push_rotations,
                          row=start // res, col=start % res)
     return jax.vmap(env.step, in_axes=(None, 0))(state, actions)
@@ -115,14 +118,14 @@ def summarise(r: dict[str, np.ndarray]) -> dict:
   helpful = r["push_then_grasp"].any(-1)  # (T, 16): the push made some grasp work
   via_push = helpful.any(-1)
   rewards = r["push_reward"]
-  mean = lambda x: float(np.mean(x)) if np.size(x) else float("nan")  # noqa: E731
+  mean = lambda x: float(np.mean(x)) if np.size(x) else None  # noqa: E731  (None: no such case; JSON has no NaN)
   return {
       "trials": int(direct.shape[0]),
       "direct_grasp_success": mean(direct),
       "direct_grasp_axes_that_work": mean(r["direct_target"]),
       "direct_grasp_lifts_something": mean(r["direct_any"].any(-1)),
       "push_then_grasp_success": mean(via_push),
-      "push_then_grasp_where_no_direct": mean(via_push[~direct]) if (~direct).any() else None,
+      "push_then_grasp_where_no_direct": mean(via_push[~direct]),
       "either": mean(direct | via_push),
       "pushes_that_enable_a_grasp": mean(helpful),
       "push_reward_of_enabling_pushes": mean(rewards[helpful]),
@@ -137,16 +140,20 @@ def summarise(r: dict[str, np.ndarray]) -> dict:
 def markdown_table(result: dict) -> str:
   lines = [f"Scripted oracle, config `{result['config']}`, {result['trials']} trials per scenario, "
            f"{result['device']['name']}. Direct: a centre grasp on the target, best of 8 jaw axes. Push: 16 pushes "
-           "through the target's centre, each followed by the 8 grasps.", "",
+           "aimed through the target's centre from bare table (at most the push stroke behind it), each followed by "
+           "the 8 grasps.", "",
            "| scenario | direct grasp takes the target | one push, then a grasp | push-then-grasp where no direct "
-           "grasp works | pushes that enable a grasp | their reward / the other pushes' | pushes with the margin "
-           "reward | pushes losing the target |", "|---|---|---|---|---|---|---|---|"]
-  pct = lambda x: "-" if x is None or x != x else f"{100 * x:.0f} %"  # noqa: E731
+           "grasp works | pushes that enable a grasp | their reward / the other pushes' | pushes touching the "
+           "target | pushes with the margin reward | pushes losing the target |",
+           "|---|---|---|---|---|---|---|---|---|"]
+  pct = lambda x: "-" if x is None else f"{100 * x:.0f} %"  # noqa: E731
+  num = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
   for name, s in list(result["scenarios"].items()) + [("**overall**", result["overall"])]:
     lines.append(f"| {name} | {pct(s['direct_grasp_success'])} | {pct(s['push_then_grasp_success'])} | "
                  f"{pct(s['push_then_grasp_where_no_direct'])} | {pct(s['pushes_that_enable_a_grasp'])} | "
-                 f"{s['push_reward_of_enabling_pushes']:.2f} / {s['push_reward_of_other_pushes']:.2f} | "
-                 f"{pct(s['pushes_with_margin_reward'])} | {pct(s['pushes_losing_the_target'])} |")
+                 f"{num(s['push_reward_of_enabling_pushes'])} / {num(s['push_reward_of_other_pushes'])} | "
+                 f"{pct(s['pushes_touching_the_target'])} | {pct(s['pushes_with_margin_reward'])} | "
+                 f"{pct(s['pushes_losing_the_target'])} |")
   return "\n".join(lines) + "\n"
 
 

@@ -17,8 +17,8 @@ def _write_run(folder, config, rows):
     f.writelines(json.dumps(r) + "\n" for r in rows)
 
 
-def _rows(n, grasp_success, num_grasps=10.0):
-  return [{"iteration": i, "grasp_success": grasp_success(i), "target_success": 0.1, "num_grasps": num_grasps,
+def _rows(n, grasp_success, num_grasps=lambda i: 10.0):
+  return [{"iteration": i, "grasp_success": grasp_success(i), "target_success": 0.1, "num_grasps": num_grasps(i),
            "push_ratio": 0.2, "predicted_q": 0.5, "loss": 0.01} for i in range(n)]
 
 
@@ -29,7 +29,9 @@ def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
   # An old run folder: it predates the touch flag, which `BEFORE_ADDED` says was GIT's rule (False) then.
   del other["train"]["env"]["reward"]["touch_needs_change"]
   a, b = str(tmp_path / "a"), str(tmp_path / "b")
-  _write_run(a, base, _rows(30, lambda i: 0.5))
+  # a's grasp success is its row's 0-based iteration / 100 and its grasps that iteration + 1, so that the table's
+  # window (iterations 21-30 counted from 1: rows 20-29) and its weighting by grasps show in the mean.
+  _write_run(a, base, _rows(30, lambda i: i / 100, num_grasps=lambda i: i + 1.0))
   # b ran longer; its late rows must not enter a table that compares the runs at a's last iteration.
   _write_run(b, other, _rows(30, lambda i: 0.2) + _rows(50, lambda i: 1.0)[30:])
   evaluation = str(tmp_path / "eval.json")
@@ -46,7 +48,9 @@ def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
   assert diff["train.env.reward.touch_needs_change"] == [True, False]
   table = out["table"]
   assert "iterations 21-30" in table
-  assert "| A | 30 | 0.500 |" in table and "| B | 50 | 0.200 |" in table
+  rows = range(20, 30)
+  weighted = sum(i / 100 * (i + 1) for i in rows) / sum(i + 1 for i in rows)  # 0.2552, unweighted 0.245
+  assert f"| A | 30 | {weighted:.3f} |" in table and "| B | 50 | 0.200 |" in table
   assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | 3.00 | 0.50 |" in table
   assert os.path.getsize(figure) > 10_000
   assert "train.env.reward.partial_grasp" in capsys.readouterr().out
@@ -70,3 +74,19 @@ def test_compare_refuses_what_is_not_a_run_folder(tmp_path):
     compare.load_run(run)
   with pytest.raises(SystemExit):
     compare.main([run, run, "--labels", "only-one"])
+  with pytest.raises(SystemExit):  # an evaluation file that is not there
+    compare.main([run, "--eval", f"x={tmp_path / 'missing.json'}"])
+
+
+def test_compare_labels_runs_by_folder_or_by_path_where_names_repeat(tmp_path):
+  config = {"name": "smoke", "seed": 1}
+  first, second = tmp_path / "one" / "paper", tmp_path / "two" / "paper"
+  for folder in (first, second):
+    os.makedirs(folder.parent)
+    _write_run(str(folder), config, _rows(3, lambda i: 0.5))
+  other = tmp_path / "three"
+  _write_run(str(other), config, _rows(3, lambda i: 0.5))
+  assert "| three | 3 |" in compare.main([str(other), str(first)])["table"]
+  table = compare.main([str(first), str(second)])["table"]
+  assert f"| {first} | 3 |" in table and f"| {second} | 3 |" in table
+  assert compare.main([str(first), str(second)])["differences"] == {}

@@ -436,16 +436,17 @@ def test_target_pushes_start_on_bare_table_behind_the_target_and_run_through_it(
   mask[0, 10:13, 10:13] = 1.0
   depth[0, 10:13, 7:10] = 0.03
   depth[1, 5:8, 5:8] = 0.03  # scene 1: an object, but no target in view
-  draw = jax.jit(lambda k, rot: dqn.target_push_pixels(k, jnp.asarray(mask), jnp.asarray(depth), rot, 16, 1))
+  reach = 8  # pixels: an aimed push starts at most this far behind its target pixel
+  draw = jax.jit(lambda k, rot: dqn.target_push_pixels(k, jnp.asarray(mask), jnp.asarray(depth), rot, 16, reach, 1))
   rows, cols = np.nonzero(depth[0] > dqn.OBJECT_MIN_HEIGHT)
   for rotation in range(16):
     d_row, d_col = (float(v) for v in dqn.push_direction_pixels(jnp.int32(rotation), 16))
     start, has_target = draw(jax.random.PRNGKey(rotation), jnp.full((2,), rotation, jnp.int32))
     assert bool(has_target[0]) and not bool(has_target[1])
     r, c = divmod(int(start[0]), w)
-    # on bare table (nothing within one pixel), and the push line from it crosses the target
+    # on bare table (nothing within one pixel), and the push line from it crosses the target within the reach
     assert np.all(np.maximum(np.abs(rows - r), np.abs(cols - c)) > 1), (rotation, r, c)
-    line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(h + w)]
+    line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(reach + 1)]
     assert any(mask[0, y, x] > 0 for y, x in line if 0 <= y < h and 0 <= x < w), (rotation, r, c)
   # Pushing along +col (rotation 0), the start lies behind the neighbour: the push drives it into the target.
   start, _ = draw(jax.random.PRNGKey(0), jnp.zeros((2,), jnp.int32))
@@ -456,7 +457,12 @@ def test_exploratory_pushes_aimed_at_the_target_train_and_run_through_it(toy):
   cfg, env, _, hp = toy
   with pytest.raises(ValueError, match=r"explore_target_pushes .* must be in \[0, 1\]"):
     dqn.validate_config(dataclasses.replace(cfg.train, explore_target_pushes=1.5), 1)
-  trainer = dqn.make_train(dataclasses.replace(cfg.train, explore_target_pushes=1.0), env=env)
+  with pytest.raises(ValueError, match="explore_target_push_reach must be > 0"):
+    dqn.validate_config(dataclasses.replace(cfg.train, explore_target_push_reach=0.0), 1)
+  reach = 0.05  # m: 5 of the toy's 1 cm pixels
+  reach_px = int(reach / float(env.pixel_size))
+  trainer = dqn.make_train(dataclasses.replace(cfg.train, explore_target_pushes=1.0, explore_target_push_reach=reach),
+                           env=env)
   state = trainer.init(jax.random.PRNGKey(6), hp)
   state, metrics = trainer.run_chunk(state, hp)
   assert np.all(np.isfinite(np.asarray(metrics["loss"])))
@@ -469,11 +475,18 @@ def test_exploratory_pushes_aimed_at_the_target_train_and_run_through_it(toy):
       r, c = int(state.action.row[b]), int(state.action.col[b])
       h, w = mask[b].shape
       # A target by the edge of the toy's 16 x 16 map may leave no bare pixel behind it: the walk then ends
-      # clipped to the border, off the line (`clear_push_starts`). Every other aimed push crosses the target.
+      # clipped to the border, off the line (`clear_push_starts`). Every other aimed push crosses the target
+      # within the reach.
       if int(state.action.primitive[b]) != 0 or not mask[b].any() or r in (0, h - 1) or c in (0, w - 1):
         continue
       pushes += 1
       d_row, d_col = (float(v) for v in dqn.push_direction_pixels(state.action.rotation[b], env.num_rotations))
-      line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(h + w)]
+      line = [(round(r + t * d_row), round(c + t * d_col)) for t in range(reach_px + 1)]
       through += any(mask[b, y, x] > 0.5 for y, x in line if 0 <= y < h and 0 <= x < w)
   assert pushes >= 2 and through == pushes, (pushes, through)
+
+
+def test_an_aimed_push_reach_past_the_worlds_stroke_is_refused():
+  train = configs.get_config("smoke").train
+  with pytest.raises(ValueError, match=r"explore_target_push_reach=0.2 m is longer than the world's push stroke"):
+    dqn.make_train(dataclasses.replace(train, explore_target_pushes=0.5, explore_target_push_reach=0.2))

@@ -29,9 +29,10 @@ def test_a_lone_cube_is_grasped_directly_and_pushed_on_bare_table(tmp_path):
   # its corners).
   assert s["direct_grasp_success"] == 1.0
   assert s["direct_grasp_axes_that_work"] >= 0.5
-  # Every push starts on bare table and runs through the cube: it moves it (the reward's touch needs a change).
+  # Every push starts on bare table within its stroke of the cube and runs through it: it moves the cube (the
+  # reward's touch needs a change) and crosses it.
   assert s["pushes_changing_the_scene"] == 1.0
-  assert s["pushes_touching_the_target"] > 0.5
+  assert s["pushes_touching_the_target"] >= 0.9
   assert s["pushes_losing_the_target"] == 0.0
   assert s["push_then_grasp_success"] == 1.0
   assert os.path.exists(os.path.splitext(out)[0] + ".md")

@@ -120,13 +120,16 @@ class TrainConfig:
       pixel; keep it above ``EnvConfig.push_surface_margin`` (1 cm) so that the push starts at table height.
     explore_target_pushes: the share (0-1) of exploratory pushes aimed through the target: from a random target
       pixel, walked back against the push's random direction to the first bare-table pixel (no object within
-      ``explore_push_clearance``, however far: ``target_push_pixels``), so that the push drives whatever stands
-      behind the target into it and the target along. 0 (default): none; the others stay as set above. Why:
-      with uniform exploratory pixels almost no push runs through the target, so the push map learns little but
-      gamma x the next state's value (~0.5 everywhere), while the scripted oracle shows that where no grasp
-      takes the target one push through it makes a grasp work, and earns the margin reward
+      ``explore_push_clearance``) at most ``explore_target_push_reach`` behind it (``target_push_pixels``), so
+      that the push drives whatever stands behind the target into it and the target along. 0 (default): none;
+      the others stay as set above. Why: uniform exploratory pixels seldom put a push through the target (the
+      seven blocks of the paper's world cover about 11 % of its workspace, the target a seventh of that), and the
+      scripted oracle shows that where no centre grasp takes the target, one push through it made a grasp work
       (`experiments.scenario_oracle`, README). Exploratory grasps, the greedy choice and the targets are
       unaffected.
+    explore_target_push_reach: how far (m) behind its target pixel an aimed push may start; keep it under the
+      world's push stroke (0.1 m), so that the push reaches the pixel (``make_train`` checks it against a world
+      that has ``config.primitives.push_length``).
     learner_microbatch: the update's forward + backward runs over its B + replay_batch samples in sequential
       microbatches of this many, gradients accumulated (0 = all at once). The same update (GroupNorm: no
       statistics shared between samples), with the peak memory of one microbatch: at the paper's sizes all
@@ -155,6 +158,7 @@ class TrainConfig:
   explore_pushes_inward: bool = False
   explore_push_clearance: float = 0.015
   explore_target_pushes: float = 0.0
+  explore_target_push_reach: float = 0.08
 
   @property
   def num_chunks(self) -> int:
@@ -222,7 +226,8 @@ def clear_push_starts(anchor: jax.Array, depth: jax.Array, rotation: jax.Array, 
   ``depth`` (n, H, W): from each anchor, walking back against the push direction one pixel at a time for up to
   ``max_walk_px``, the first pixel with no object pixel within the (2 c + 1)^2 square around it (c =
   ``clearance_px``), so that the push starts on bare table; where none of the walk is clear, its end, clipped to
-  the map. (`inward_push_pixels` draws the anchors; `experiments.scenario_oracle` puts them on the target.)"""
+  the map. (`inward_push_pixels` draws the anchors; `target_push_pixels` and `experiments.scenario_oracle` put
+  them on the target.)"""
   n, h, w = depth.shape
   occupied = depth > OBJECT_MIN_HEIGHT
   side = 2 * clearance_px + 1
@@ -240,14 +245,14 @@ def clear_push_starts(anchor: jax.Array, depth: jax.Array, rotation: jax.Array, 
 
 
 def target_push_pixels(rng: jax.Array, target_mask: jax.Array, depth: jax.Array, rotation: jax.Array,
-                       num_rotations: int, clearance_px: int) -> tuple[jax.Array, jax.Array]:
+                       num_rotations: int, max_walk_px: int, clearance_px: int) -> tuple[jax.Array, jax.Array]:
   """Flat start pixels (n,) of pushes of ``rotation`` (n,) through a random target pixel of each ``target_mask``
-  (n, H, W), each on the first bare-table pixel behind it (`clear_push_starts`, walking up to H + W pixels), and
+  (n, H, W), each on the first bare-table pixel behind it within ``max_walk_px`` (`clear_push_starts`), and
   whether each map shows any target pixel (where none does, the start is meaningless)."""
-  n, h, w = depth.shape
+  n = depth.shape[0]
   on_target = target_mask.reshape(n, -1) > 0.5
   anchor = _random_object_pixels(rng, on_target)
-  start = clear_push_starts(anchor, depth, rotation, num_rotations, h + w, clearance_px)
+  start = clear_push_starts(anchor, depth, rotation, num_rotations, max_walk_px, clearance_px)
   return start.astype(jnp.int32), on_target.any(-1)
 
 
@@ -283,6 +288,9 @@ def validate_config(config: TrainConfig, device_count: int | None = None) -> Non
   if not 0.0 <= config.explore_target_pushes <= 1.0:
     raise ValueError(f"explore_target_pushes is the share of exploratory pushes aimed through the target: it must "
                      f"be in [0, 1], got {config.explore_target_pushes!r}")
+  if not config.explore_target_push_reach > 0:
+    raise ValueError(f"explore_target_push_reach must be > 0 metres (how far behind the target an aimed push may "
+                     f"start), got {config.explore_target_push_reach!r}")
   if config.explore_pushes_inward and not config.explore_radius > 0:
     raise ValueError("explore_pushes_inward needs explore_radius > 0 (the farthest, in metres, an inward push may "
                      f"start from its object), got explore_radius={config.explore_radius!r}; e.g. set "
@@ -600,6 +608,12 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
   repeat_radius_px = config.repeat_radius / float(env.pixel_size)  # avoid_repeats' radius in heightmap pixels
   explore_radius_px = explore_radius_pixels(config.explore_radius, float(env.pixel_size))
   clearance_px = int(math.ceil(config.explore_push_clearance / float(env.pixel_size) - 1e-6))
+  stroke = getattr(getattr(getattr(env, "config", None), "primitives", None), "push_length", None)
+  if config.explore_target_pushes > 0 and stroke is not None and config.explore_target_push_reach > stroke:
+    raise ValueError(f"explore_target_push_reach={config.explore_target_push_reach!r} m is longer than the world's "
+                     f"push stroke ({stroke} m): a push started that far behind the target would stop short of it; "
+                     f"set train.explore_target_push_reach below {stroke}")
+  target_reach_px = max(1, int(config.explore_target_push_reach / float(env.pixel_size)))
   mesh = scene_mesh()
   B = config.num_scenes
   M = config.replay_batch
@@ -647,7 +661,7 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
     if config.explore_target_pushes > 0 and not config.grasping_only:
       rand_rotation = rand_idx // (H * W)
       through_target, has_target = target_push_pixels(jax.random.fold_in(k_i, 3), target_mask, depth,
-                                                      rand_rotation, R, clearance_px)
+                                                      rand_rotation, R, target_reach_px, clearance_px)
       aimed = ((rand_prim == 0) & has_target
                & (jax.random.uniform(jax.random.fold_in(k_i, 4), (n,)) < config.explore_target_pushes))
       rand_idx = jnp.where(aimed, rand_rotation * (H * W) + through_target, rand_idx)
@@ -801,12 +815,12 @@ def make_train(config: TrainConfig, env: Any = None, network: Any = None) -> Tra
           target_success=jnp.sum(jnp.asarray(info["target_grasped"], jnp.float32) * grasp) / jnp.maximum(n_grasp, 1.0),
           num_grasps=n_grasp,
           push_ratio=jnp.mean(push),
-          # Of the pushes: how many ran through the target (and changed the scene, under touch_needs_change), and
-          # how many freed margin around it; with uniform exploratory pixels both stay near 0 (a world without
-          # the flags reports 0).
-          push_touch=jnp.sum(jnp.asarray(info.get("push_touched_target", 0.0), jnp.float32) * push)
+          # Shares of the iteration's pushes that the world flagged as touching the target (under the default
+          # touch_needs_change: crossing it and changing the scene) and as freeing margin around it (a world
+          # without the flags reports 0).
+          pushes_touching_target=jnp.sum(jnp.asarray(info.get("push_touched_target", 0.0), jnp.float32) * push)
           / jnp.maximum(jnp.sum(push), 1.0),
-          push_margin=jnp.sum(jnp.asarray(info.get("margin_increased", 0.0), jnp.float32) * push)
+          pushes_freeing_margin=jnp.sum(jnp.asarray(info.get("margin_increased", 0.0), jnp.float32) * push)
           / jnp.maximum(jnp.sum(push), 1.0),
           episodes_done=jnp.sum(done.astype(jnp.float32)),
           episode_return=jnp.sum(jnp.where(done, jnp.asarray(info["episode_return"], jnp.float32), 0.0))
