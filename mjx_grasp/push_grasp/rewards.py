@@ -33,7 +33,7 @@ Two named reward schemes (`RewardConfig.variant`):
     failed grasp earns 0 and taking a neighbour out earns 0.5, and the same
     schedule, with pyramidal friction cones as well, reached 61-66 %. The
     A/B with pyramidal cones in both and nothing else changed: GIT's rule
-    15-17.5 % (README, "GPU results"), so the rule made the difference.
+    15-17.5 % (README, "GPU results"; one training seed per arm).
 
   - `RewardConfig.touch_needs_change` (default True since 2026-12-25): the
     same trap for pushes. GIT pays a push whose line crosses the target even
