@@ -47,28 +47,31 @@ def load_run(folder: str) -> tuple[dict, list[dict]]:
   return config, rows
 
 
-def _flatten(tree: Any, prefix: str = "") -> dict[str, Any]:
-  if isinstance(tree, dict):
-    out = {}
-    for k, v in tree.items():
-      if k == "_type":
-        continue
-      out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
-    return out
-  return {prefix: tree}
-
-
 _ABSENT = "(absent: the run predates the setting)"
+
+
+def _same_json(a: Any, b: Any) -> bool:
+  """Values are the same where they print the same: 1 and 1.0, or true and 1, are two settings' values here."""
+  return json.dumps(a) == json.dumps(b)
 
 
 def config_differences(configs: list[dict]) -> dict[str, list[Any]]:
   """Dotted config keys whose values differ between the runs, each with every run's value.
 
-  A setting added to the code after a run was written counts with the value the code had before it
-  (`configs.BEFORE_ADDED`), else as ``(absent)``. The run's name is left out: it names the config, not a setting."""
-  flat = [_flatten(configs_lib.as_before_added(c)) for c in configs]
-  keys = sorted(set().union(*flat) - {"name"})
-  return {k: [f.get(k, _ABSENT) for f in flat] for k in keys if len({json.dumps(f.get(k, _ABSENT)) for f in flat}) > 1}
+  Each run is compared with the first (`configs.differences`, leaf by leaf); a key that differs anywhere lists
+  every run's value (a run that agrees with the first at it has the first's). A setting added to the code after a
+  run was written counts with the value the code had before it (`configs.BEFORE_ADDED`), else as ``(absent)``. The
+  run's name is left out: it names the config, not a setting; so are the trees' ``_type`` tags."""
+  trees = [configs_lib.as_before_added(c) for c in configs]
+  against_first = [{k: (a, b) for k, a, b in configs_lib.differences(trees[0], t, leaves=True, same=_same_json)}
+                   for t in trees[1:]]
+  keys = sorted({k for d in against_first for k in d if k != "name" and k.rsplit(".", 1)[-1] != "_type"})
+  out = {}
+  for k in keys:
+    first = next(d[k][0] for d in against_first if k in d)
+    values = [first] + [d[k][1] if k in d else first for d in against_first]
+    out[k] = [_ABSENT if v is configs_lib.MISSING else v for v in values]
+  return out
 
 
 def _window_mean(rows: list[dict], key: str, done: int, window: int, weight: str | None = None) -> float:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import ast
 import copy
 import dataclasses
+import operator
 from typing import Any, Callable
 
 from mjx_grasp.agents import dqn
@@ -440,16 +441,27 @@ def _replace_weight(weights: Any, name: str, value: float) -> Any:
 MISSING = "<missing>"
 
 
-def differences(stored: Any, current: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+def differences(stored: Any, current: Any, path: str = "", leaves: bool = False,
+                same: Callable[[Any, Any], bool] = operator.eq) -> list[tuple[str, Any, Any]]:
   """(dotted key, stored value, current value) wherever two ``to_dict`` trees (as read back from JSON) differ; a
   key one side lacks has the value ``MISSING`` there (on the stored side: a setting added to the code after the
-  run was written)."""
+  run was written).
+
+  ``same(a, b)`` says when two plain values are the same (default ``==``). With ``leaves``, a subtree that the other
+  side lacks, or holds a plain value in place of, is listed leaf by leaf against ``MISSING`` (and the plain value at
+  the subtree's own key) rather than whole: one key per setting, as ``experiments.compare`` lists them."""
+  if leaves and isinstance(stored, dict) != isinstance(current, dict):
+    if isinstance(stored, dict):
+      head = [] if current is MISSING else [(path.rstrip("."), MISSING, current)]
+      return head + differences(stored, {}, path, leaves, same)
+    head = [] if stored is MISSING else [(path.rstrip("."), stored, MISSING)]
+    return head + differences({}, current, path, leaves, same)
   if not (isinstance(stored, dict) and isinstance(current, dict)):
-    return [] if stored == current else [(path.rstrip("."), stored, current)]
+    return [] if same(stored, current) else [(path.rstrip("."), stored, current)]
   out = []
   for key in list(stored) + [k for k in current if k not in stored]:
-    if key in stored and key in current:
-      out += differences(stored[key], current[key], f"{path}{key}.")
+    if leaves or (key in stored and key in current):
+      out += differences(stored.get(key, MISSING), current.get(key, MISSING), f"{path}{key}.", leaves, same)
     else:
       out.append((f"{path}{key}", stored.get(key, MISSING), current.get(key, MISSING)))
   return out

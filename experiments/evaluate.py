@@ -113,12 +113,35 @@ def check_workspace(train_cfg: Any, scenarios: list) -> None:
           f"was trained on {size} m; use scenarios of the run's workspace")
 
 
+def scenario_world(train_cfg: Any, scenarios: list | None) -> tuple[Any, tuple | None]:
+  """(env config, stacked slots): the world in which tools play ``scenarios`` for ``train_cfg``'s world.
+
+  It exists so that the greedy evaluator (`scenario_evaluator`) and the scripted ``experiments.scenario_oracle``
+  play the scenarios in one and the same world: the training world without its scenario bank (episodes start from
+  the given scenes, or the generator's), with the scenarios' shapes as its object pool (it compiles their mesh pairs
+  only) and no more object slots than the pool has. A scenario of another workspace raises ValueError
+  (`check_workspace`). ``scenarios=None`` keeps the training pool and gives no slots (generator scenes). The episode
+  length (``max_actions``) stays the training world's: the caller sets its own.
+  """
+  from mjx_grasp.agents import evaluate as eval_lib
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+
+  env_cfg = dataclasses.replace(train_cfg.env, scenario_dir="")
+  if scenarios is None:
+    return env_cfg, None
+  check_workspace(train_cfg, scenarios)
+  pool = scen_lib.pool_for_scenarios(scenarios)
+  env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
+                                num_objects=min(env_cfg.num_objects, len(pool)))
+  return env_cfg, eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
+
+
 def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int, network_apply: Any = None):
   """The jitted greedy evaluator of a policy trained with ``train_cfg``.
 
-  The world is the training world with room for ``max_actions`` and, given ``scenarios``, their shapes as its
-  object pool (so it compiles their mesh pairs only); ``scenarios=None`` keeps the training pool (for generator
-  scenes). The network is the config's unless ``network_apply`` is given.
+  The world is `scenario_world`'s (given ``scenarios``, their shapes as its object pool; ``scenarios=None`` keeps
+  the training pool, for generator scenes) with room for ``max_actions``. The network is the config's unless
+  ``network_apply`` is given.
 
   Returns:
     (evaluate, slots, eval_config): ``evaluate(variables, rng, *slots, trials)`` runs every trial of every scenario
@@ -129,18 +152,9 @@ def scenario_evaluator(train_cfg: Any, scenarios: list | None, max_actions: int,
 
   from mjx_grasp.agents import evaluate as eval_lib
   from mjx_grasp.push_grasp import env as env_lib
-  from mjx_grasp.push_grasp import scenarios as scen_lib
   from networks.q_maps import make_q_network
 
-  # Evaluation starts from the given scenes (or the generator's): never from the training's scenario bank.
-  env_cfg: env_lib.EnvConfig = dataclasses.replace(train_cfg.env, scenario_dir="")
-  slots = None
-  if scenarios is not None:
-    check_workspace(train_cfg, scenarios)
-    pool = scen_lib.pool_for_scenarios(scenarios)
-    env_cfg = dataclasses.replace(env_cfg, scene=dataclasses.replace(env_cfg.scene, object_pool=pool),
-                                  num_objects=min(env_cfg.num_objects, len(pool)))
-    slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
+  env_cfg, slots = scenario_world(train_cfg, scenarios)
   env = env_lib.PushGraspEnv(dataclasses.replace(env_cfg, max_actions=max(env_cfg.max_actions, max_actions)))
   if network_apply is None:
     network_apply = make_q_network(train_cfg.network, env.heightmap_size).apply

@@ -26,7 +26,6 @@ axes), not searched over every pixel, so "no grasp works" is a lower bound on wh
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import sys
@@ -37,6 +36,7 @@ import numpy as np
 
 from experiments import configs as configs_lib
 from experiments.common import device_info, enable_compilation_cache, write_json_atomic
+from experiments.evaluate import scenario_world
 
 JAW_AXES = 8  # rotations 0..7 of 16: rotation k and k + 8 close the jaws along the same axis
 
@@ -171,18 +171,11 @@ def run(scenario_dir: str, config: str = "paper", overrides: tuple[str, ...] = (
     raise ValueError(f"--clearance must be > 0 metres, got {clearance}")
   cfg = configs_lib.get_config(config, list(overrides))
   scenarios = scen_lib.load_scenarios(scenario_dir)
-  env_cfg = cfg.train.env
-  for s in scenarios:
-    if abs(s.workspace_size - env_cfg.scene.workspace_size) > 1e-9:
-      raise ValueError(f"scenario {s.name!r} is for a {s.workspace_size} m workspace, config {config!r} for "
-                       f"{env_cfg.scene.workspace_size} m: pick scenarios of the config's workspace")
-  pool = scen_lib.pool_for_scenarios(scenarios)
-  env_cfg = dataclasses.replace(env_cfg, scenario_dir="", num_objects=min(env_cfg.num_objects, len(pool)),
-                                scene=dataclasses.replace(env_cfg.scene, object_pool=pool))
+  # The evaluator's world (and its workspace check), at the training world's episode length.
+  env_cfg, slots = scenario_world(cfg.train, scenarios)
   env = env_lib.PushGraspEnv(env_cfg)
   ecfg = eval_lib.EvalConfig()
   oracle = jax.jit(make_oracle(env, ecfg.position_jitter, ecfg.yaw_jitter, clearance))
-  slots = eval_lib.stack_slots([scen_lib.scenario_to_slots(s, pool) for s in scenarios])
   keys = jax.random.split(jax.random.PRNGKey(seed), len(scenarios))
   per_scenario, raw = {}, []
   t0 = time.time()

@@ -90,3 +90,16 @@ def test_compare_labels_runs_by_folder_or_by_path_where_names_repeat(tmp_path):
   table = compare.main([str(first), str(second)])["table"]
   assert f"| {first} | 3 |" in table and f"| {second} | 3 |" in table
   assert compare.main([str(first), str(second)])["differences"] == {}
+
+
+def test_config_differences_list_a_missing_group_setting_by_setting_and_tell_1_from_1_0():
+  """One key per setting where a run lacks a whole group (or holds a plain value in its place), and values that
+  print differently differ (1 and 1.0, true and 1): `configs.differences` with ``leaves`` and JSON sameness."""
+  a = {"name": "x", "g": {"_type": "G", "p": 1, "q": [1]}, "lr": 1, "flag": True}
+  b = {"name": "y", "lr": 1.0, "flag": 1}
+  c = {"name": "z", "g": None, "lr": 1, "flag": True}
+  absent = compare._ABSENT
+  assert compare.config_differences([a, b, c]) == {
+      "flag": [True, 1, True], "g": [absent, absent, None], "g.p": [1, absent, absent], "g.q": [[1], absent, absent],
+      "lr": [1, 1.0, 1]}
+  assert compare.config_differences([a, dict(a, name="other")]) == {}
