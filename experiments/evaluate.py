@@ -104,13 +104,13 @@ def save_policy(run_dir: str, cfg: configs_lib.RunConfig, variables: dict, itera
 
 
 def check_workspace(train_cfg: Any, scenarios: list) -> None:
-  """Raises ValueError naming the first scenario laid out for another workspace than the run's."""
+  """Raises ValueError naming the first scenario laid out for another workspace than the config's world."""
   size = train_cfg.env.scene.workspace_size
   for s in scenarios:
     if abs(s.workspace_size - size) > 1e-9:
       raise ValueError(
-          f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the run "
-          f"was trained on {size} m; use scenarios of the run's workspace")
+          f"scenario {s.name!r} is for a {s.workspace_size} m workspace but the config's world "
+          f"(the one the run trained in) is {size} m; use scenarios of that workspace")
 
 
 def scenario_world(train_cfg: Any, scenarios: list | None) -> tuple[Any, tuple | None]:
@@ -208,19 +208,30 @@ def ends_summary(r: dict) -> str:
   return ", ".join(f"{k} {100 * v:.0f} %" for v, k in ends) or "-"
 
 
+def _successes(r: dict, side: str, trials: int) -> int:
+  """Successful trials among the ``trials`` with (``side='with'``) or without a push."""
+  rate = r.get(f"success_rate_{side}_push")
+  return 0 if rate is None else round(rate * trials)
+
+
 def markdown_table(result: dict) -> str:
   lines = [f"Checkpoint `{result['checkpoint']}` (config `{result['config']}`, iteration "
            f"{result['iteration']}), {result['device']['name']}, up to {result['max_actions']} actions.",
            "", "| scenario | trials | success % | mean actions (successes) | success <= 5 actions % "
-           "| grasp success % | pushes / trial | best grasp / push Q at the start | how trials ended |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "| grasp success % | pushes / trial | success with / without a push | best grasp / push Q at the start "
+           "| how trials ended |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
 
   def row(name, r):
     fmt = lambda v, pct=False: "-" if v is None else (f"{100 * v:.1f}" if pct else f"{v:.2f}")  # noqa: E731
     within = next(v for k, v in r.items() if k.startswith("success_within_"))
     mean = fmt(r["mean_actions"]) + ("" if r["std_actions"] is None else f" +- {r['std_actions']:.2f}")
+    pushed = r.get("trials_with_push")  # absent from results written before it was added
+    by_push = "-" if pushed is None else (
+        f"{_successes(r, 'with', pushed)} of {pushed} / {_successes(r, 'without', r['trials'] - pushed)} of "
+        f"{r['trials'] - pushed}")
     return (f"| {name} | {r['trials']} | {fmt(r['success_rate'], True)} | {mean} | {fmt(within, True)} "
-            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} "
+            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} | {by_push} "
             f"| {fmt(r.get('first_grasp_q'))} / {fmt(r.get('first_push_q'))} | {ends_summary(r)} |")
 
   for name, r in result["scenarios"].items():

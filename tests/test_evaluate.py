@@ -126,6 +126,9 @@ def test_summary_counts_the_actions_that_ran_out_of_contact_slots():
             "physics_ok": [[True, True]], "contacts_saturated": [[1.0, 2.0]]}
   summary = summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
   assert summary["contacts_saturated"] == 3 and summary["success_rate"] == 0.5
+  # The one trial that pushed failed, the one that did not push succeeded.
+  assert summary["trials_with_push"] == 1
+  assert summary["success_rate_with_push"] == 0.0 and summary["success_rate_without_push"] == 1.0
   del trials["contacts_saturated"]  # results of an evaluator without the count: none reported
   assert "contacts_saturated" not in summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
 
@@ -135,3 +138,20 @@ def test_evaluate_fails_clearly_without_a_run(tmp_path, capsys):
                             "--out", str(tmp_path / "x.json")])
   assert code == 2
   assert "config.json" in capsys.readouterr().err
+
+
+def test_markdown_table_splits_success_by_whether_the_trial_pushed():
+  def scenario(**extra):
+    return {"trials": 4, "success_rate": 0.5, "mean_actions": 2.0, "std_actions": 0.5, "success_within_5": 0.5,
+            "grasp_success_rate": 0.25, "pushes_per_trial": 0.75, "ends": {"target grasped": 0.5}, **extra}
+
+  result = {"checkpoint": "run", "config": "smoke", "iteration": 3, "device": {"name": "cpu"}, "max_actions": 20,
+            "scenarios": {"a": scenario(trials_with_push=3, success_rate_with_push=1 / 3,
+                                        success_rate_without_push=1.0),
+                          "old": scenario()},  # written before the split existed
+            "overall": scenario(trials_with_push=0, success_rate_with_push=None, success_rate_without_push=0.5)}
+  rows = {line.split(" | ")[0].strip("| *"): line for line in evaluate_cli.markdown_table(result).splitlines()
+          if line.startswith("| ") and not line.startswith("| scenario")}
+  assert "| 1 of 3 / 1 of 1 |" in rows["a"]
+  assert "| 0.75 | - |" in rows["old"]
+  assert "| 0 of 0 / 2 of 4 |" in rows["overall"]
