@@ -19,6 +19,7 @@ import numpy as np
 
 from experiments import configs as configs_lib
 from experiments import plots
+from experiments.evaluate import push_split
 
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
@@ -102,12 +103,15 @@ def summary_table(labels: list[str], runs: list[list[dict]], window: int, at: in
              _window_mean(rows, "loss", at, window)]
     lines.append(f"| {label} | {int(rows[-1]['iteration']) + 1} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
   if evaluations:
-    lines += ["", "| evaluation | checkpoint iteration | trials | target success | mean actions | pushes / trial |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| evaluation | checkpoint iteration | trials | target success | per scenario | mean actions "
+              "| pushes / trial | success with / without a push |", "|---|---|---|---|---|---|---|---|"]
     for label, ev in evaluations.items():
       o, scenarios = ev["overall"], ev.get("scenarios", {})
-      lines.append(f"| {label} | {ev.get('iteration', '?')} | {len(scenarios)} scenarios, {o['trials']} trials "
-                   f"| {100 * o['success_rate']:.1f} % | {o['mean_actions']:.2f} | {o['pushes_per_trial']:.2f} |")
+      per_scenario = " / ".join(f"{100 * r['success_rate']:.0f}" for r in scenarios.values() if "success_rate" in r)
+      mean = "-" if o.get("mean_actions") is None else f"{o['mean_actions']:.2f}"  # None: no trial succeeded
+      lines.append(f"| {label} | {ev.get('iteration', '?')} | {len(scenarios)} scenario{'s' * (len(scenarios) != 1)}, {o['trials']} trials "
+                   f"| {100 * o['success_rate']:.1f} % | {per_scenario or '-'} % | {mean} "
+                   f"| {o['pushes_per_trial']:.2f} | {push_split(o)} |")
   return "\n".join(lines) + "\n"
 
 

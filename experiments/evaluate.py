@@ -208,10 +208,19 @@ def ends_summary(r: dict) -> str:
   return ", ".join(f"{k} {100 * v:.0f} %" for v, k in ends) or "-"
 
 
-def _successes(r: dict, side: str, trials: int) -> int:
-  """Successful trials among the ``trials`` with (``side='with'``) or without a push."""
-  rate = r.get(f"success_rate_{side}_push")
-  return 0 if rate is None else round(rate * trials)
+def push_split(r: dict) -> str:
+  """'k of n / m of N': successful trials among those that pushed, and among those that did not ('-' for results
+  written before `summarise` split them)."""
+  pushed = r.get("trials_with_push")
+  if pushed is None:
+    return "-"
+
+  def successes(side: str, trials: int) -> int:
+    rate = r.get(f"success_rate_{side}_push")
+    return 0 if rate is None else round(rate * trials)
+
+  rest = r["trials"] - pushed
+  return f"{successes('with', pushed)} of {pushed} / {successes('without', rest)} of {rest}"
 
 
 def markdown_table(result: dict) -> str:
@@ -226,12 +235,8 @@ def markdown_table(result: dict) -> str:
     fmt = lambda v, pct=False: "-" if v is None else (f"{100 * v:.1f}" if pct else f"{v:.2f}")  # noqa: E731
     within = next(v for k, v in r.items() if k.startswith("success_within_"))
     mean = fmt(r["mean_actions"]) + ("" if r["std_actions"] is None else f" +- {r['std_actions']:.2f}")
-    pushed = r.get("trials_with_push")  # absent from results written before it was added
-    by_push = "-" if pushed is None else (
-        f"{_successes(r, 'with', pushed)} of {pushed} / {_successes(r, 'without', r['trials'] - pushed)} of "
-        f"{r['trials'] - pushed}")
     return (f"| {name} | {r['trials']} | {fmt(r['success_rate'], True)} | {mean} | {fmt(within, True)} "
-            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} | {by_push} "
+            f"| {fmt(r['grasp_success_rate'], True)} | {r['pushes_per_trial']:.2f} | {push_split(r)} "
             f"| {fmt(r.get('first_grasp_q'))} / {fmt(r.get('first_push_q'))} | {ends_summary(r)} |")
 
   for name, r in result["scenarios"].items():

@@ -36,11 +36,17 @@ def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
   _write_run(b, other, _rows(30, lambda i: 0.2) + _rows(50, lambda i: 1.0)[30:])
   evaluation = str(tmp_path / "eval.json")
   with open(evaluation, "w") as f:
-    json.dump({"overall": {"trials": 40, "success_rate": 0.25, "mean_actions": 3.0, "pushes_per_trial": 0.5},
-               "scenarios": {"s1": {}, "s2": {}}, "iteration": 29}, f)
+    json.dump({"overall": {"trials": 40, "success_rate": 0.25, "mean_actions": 3.0, "pushes_per_trial": 0.5,
+                           "trials_with_push": 8, "success_rate_with_push": 0.5, "success_rate_without_push": 0.1875},
+               "scenarios": {"s1": {"success_rate": 0.4}, "s2": {"success_rate": 0.1}}, "iteration": 29}, f)
+  nothing = str(tmp_path / "nothing.json")  # an evaluation where no trial succeeded, written before the push split
+  with open(nothing, "w") as f:
+    json.dump({"overall": {"trials": 4, "success_rate": 0.0, "mean_actions": None, "pushes_per_trial": 0.0},
+               "scenarios": {"s1": {"success_rate": 0.0}}, "iteration": 3}, f)
   figure = str(tmp_path / "ab.png")
 
-  out = compare.main([a, b, "--labels", "A,B", "--window", "10", "--out", figure, "--eval", f"B@29={evaluation}"])
+  out = compare.main([a, b, "--labels", "A,B", "--window", "10", "--out", figure, "--eval", f"B@29={evaluation}",
+                      "--eval", f"A@3={nothing}"])
 
   diff = out["differences"]
   assert set(diff) == {"hparams.learning_rate", "train.env.reward.partial_grasp", "train.env.reward.touch_needs_change"}
@@ -51,7 +57,8 @@ def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
   rows = range(20, 30)
   weighted = sum(i / 100 * (i + 1) for i in rows) / sum(i + 1 for i in rows)  # 0.2552, unweighted 0.245
   assert f"| A | 30 | {weighted:.3f} |" in table and "| B | 50 | 0.200 |" in table
-  assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | 3.00 | 0.50 |" in table
+  assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | 40 / 10 % | 3.00 | 0.50 | 4 of 8 / 6 of 32 |" in table
+  assert "| A@3 | 3 | 1 scenario, 4 trials | 0.0 % | 0 % | - | 0.00 | - |" in table
   assert os.path.getsize(figure) > 10_000
   assert "train.env.reward.partial_grasp" in capsys.readouterr().out
 
