@@ -17,13 +17,16 @@ from mjx_grasp.push_grasp import objects
 from mjx_grasp.push_grasp import scenarios as sc
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "experiments", "scenarios")
-HARD, EASY, FORMATS, TRAIN_CPU = (os.path.join(ROOT, d) for d in ("hard", "easy", "formats", "train_cpu"))
+HARD, EASY, FORMATS, TRAIN_CPU, TRAIN_PAPER = (os.path.join(ROOT, d) for d in
+                                               ("hard", "easy", "formats", "train_cpu", "train_paper"))
 CPU_POOL = ("cube", "cube", "plank", "cylinder")  # experiments.configs.cpu()'s object pool
+# experiments/gpu_run.sh's POOL for the `paper` runs (the shapes of the four hard scenarios they evaluate on)
+PAPER_RUN_POOL = ("cube", "plank", "pillar", "cylinder", "cube", "plank", "pillar")
 
 
 def _all_scenarios():
   return (sc.load_scenarios(HARD) + sc.load_scenarios(EASY) + sc.load_scenarios(FORMATS)
-          + sc.load_scenarios(TRAIN_CPU))
+          + sc.load_scenarios(TRAIN_CPU) + sc.load_scenarios(TRAIN_PAPER))
 
 
 def _gap(a: sc.ScenarioObject, b: sc.ScenarioObject) -> float:
@@ -67,7 +70,7 @@ def test_no_two_objects_penetrate():
 
 
 def test_hard_targets_are_hemmed_in_and_easy_ones_free():
-  for s in sc.load_scenarios(HARD) + sc.load_scenarios(TRAIN_CPU):
+  for s in sc.load_scenarios(HARD) + sc.load_scenarios(TRAIN_CPU) + sc.load_scenarios(TRAIN_PAPER):
     target = s.objects[s.target_index]
     others = [o for i, o in enumerate(s.objects) if i != s.target_index]
     pressed = sum(_gap(target, o) < 0.004 for o in others)
@@ -286,21 +289,44 @@ def test_slots_pool_and_render():
     sc.scenario_to_slots(scenes[4], ("cube", "cube", "cylinder", "cylinder"))
 
 
-def test_training_scenes_fit_the_cpu_pool_and_are_held_out():
-  train = sc.load_scenarios(TRAIN_CPU)
+def _signature(s: sc.Scenario) -> str:
+  """The target's neighbours by shape, distance and height: equal for two scenes that are one scene turned."""
+  t = s.objects[s.target_index]
+  return json.dumps(sorted((o.shape, round(float(np.hypot(*np.subtract(o.pos[:2], t.pos[:2]))), 3), round(o.pos[2], 3))
+                           for o in s.objects))
+
+
+@pytest.mark.parametrize("folder, pool, slots_used", [(TRAIN_CPU, CPU_POOL, [4] * 6),
+                                                      (TRAIN_PAPER, PAPER_RUN_POOL, [5, 5, 5, 5, 5, 6])])
+def test_training_scenes_fit_their_pool_and_are_held_out(folder, pool, slots_used):
+  train = sc.load_scenarios(folder)
   assert len(train) == 6
-  bank = sc.scenario_bank(train, CPU_POOL, 0.448)
-  assert bank.pos.shape == (6, 4, 3) and bank.quat.shape == (6, 4, 4) and bank.active.all()
-  assert [CPU_POOL[t] for t in bank.target_slot] == [s.objects[s.target_index].shape for s in train]
+  bank = sc.scenario_bank(train, pool, 0.448)
+  assert bank.pos.shape == (6, len(pool), 3) and bank.quat.shape == (6, len(pool), 4)
+  assert bank.active.sum(1).tolist() == slots_used
+  assert [pool[t] for t in bank.target_slot] == [s.objects[s.target_index].shape for s in train]
   # Compact enough to turn anywhere near the centre: every vertex within reach of the footprint's middle.
-  assert np.all(bank.reach < 0.1) and np.all(bank.reach > 0.05)
+  assert np.all(bank.reach < 0.11) and np.all(bank.reach > 0.05)
   # No training scene is an evaluation scene, however turned: the target's neighbours differ in shape or distance.
-  def signature(s):
-    t = s.objects[s.target_index]
-    return sorted((o.shape, round(float(np.hypot(*np.subtract(o.pos[:2], t.pos[:2]))), 3), round(o.pos[2], 3))
-                  for o in s.objects)
-  evaluation = {json.dumps(signature(s)) for s in sc.load_scenarios(HARD) + sc.load_scenarios(EASY)}
-  assert not evaluation & {json.dumps(signature(s)) for s in train}
+  evaluation = {_signature(s) for s in sc.load_scenarios(HARD) + sc.load_scenarios(EASY)}
+  assert not evaluation & {_signature(s) for s in train}
+
+
+def test_paper_training_scenes_wall_the_target_in_on_four_sides():
+  # Each has a neighbour within 4 mm of each of the target's four sides (in the target's own frame), 5 cm tall or
+  # more: the design that the scenario oracle found to need a push (hard_02, hard_05; docs/results/paper_bank_*).
+  for s in sc.load_scenarios(TRAIN_PAPER):
+    target = s.objects[s.target_index]
+    yaw = sc.matrix_to_euler(sc.euler_to_matrix(*target.euler))[2]
+    c, si = math.cos(-yaw), math.sin(-yaw)
+    sides = set()
+    for o in s.objects:
+      if o is target or _gap(target, o) > 0.004 or sc.world_vertices(o)[:, 2].max() < 0.049:
+        continue
+      dx, dy = np.subtract(o.pos[:2], target.pos[:2])
+      lx, ly = c * dx - si * dy, si * dx + c * dy
+      sides.add(("+x" if lx > 0 else "-x") if abs(lx) > abs(ly) else ("+y" if ly > 0 else "-y"))
+    assert sides == {"+x", "-x", "+y", "-y"}, (s.name, sides)
 
 
 def test_scenario_bank_errors_name_the_fix():
