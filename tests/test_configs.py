@@ -151,6 +151,15 @@ def test_training_scenarios_that_cannot_be_used_fail_by_name(item, message):
   assert cfg.train.env.scenario_fraction == 0.25
 
 
+def test_the_paper_bank_fits_the_paper_runs_pool_and_not_the_whole_block_set():
+  # experiments/gpu_run.sh's POOL (two each of cube, plank and pillar, one cylinder) against `paper`'s one of each.
+  paper_bank = [f"train.env.scenario_dir={SCENARIOS}/train_paper",
+                "train.env.scene.object_pool=('cube','plank','pillar','cylinder','cube','plank','pillar')"]
+  assert configs.get_config("paper", paper_bank, device_count=1).train.env.scenario_dir.endswith("train_paper")
+  with pytest.raises(ValueError, match=r"'train_p01_pillar_walls' needs 2 'cube' \(pool has 1\), 2 'pillar'"):
+    configs.get_config("paper", paper_bank[:1], device_count=1)
+
+
 def test_inward_exploratory_pushes_must_start_clear_of_the_push_surface_margin():
   inward = ["train.explore_radius=0.05", "train.explore_pushes_inward=True"]
   with pytest.raises(ValueError, match=r"train\.explore_push_clearance=0\.005 is below "
