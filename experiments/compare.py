@@ -49,6 +49,15 @@ def load_run(folder: str) -> tuple[dict, list[dict]]:
 
 
 _ABSENT = "(absent: the run predates the setting)"
+_GROUP = "(a group of settings)"  # where another run holds a plain value at the key
+
+
+def _holds_group(tree: Any, dotted: str) -> bool:
+  for key in dotted.split("."):
+    if not isinstance(tree, dict) or key not in tree:
+      return False
+    tree = tree[key]
+  return isinstance(tree, dict)
 
 
 def _same_json(a: Any, b: Any) -> bool:
@@ -61,7 +70,8 @@ def config_differences(configs: list[dict]) -> dict[str, list[Any]]:
 
   Each run is compared with the first (`configs.differences`, leaf by leaf); a key that differs anywhere lists
   every run's value (a run that agrees with the first at it has the first's). A setting added to the code after a
-  run was written counts with the value the code had before it (`configs.BEFORE_ADDED`), else as ``(absent)``. The
+  run was written counts with the value the code had before it (`configs.BEFORE_ADDED`), else as ``(absent)``; a
+  run that holds a group where another holds a plain value shows ``(a group of settings)`` there. The
   run's name is left out: it names the config, not a setting; so are the trees' ``_type`` tags."""
   trees = [configs_lib.as_before_added(c) for c in configs]
   against_first = [{k: (a, b) for k, a, b in configs_lib.differences(trees[0], t, leaves=True, same=_same_json)}
@@ -71,7 +81,8 @@ def config_differences(configs: list[dict]) -> dict[str, list[Any]]:
   for k in keys:
     first = next(d[k][0] for d in against_first if k in d)
     values = [first] + [d[k][1] if k in d else first for d in against_first]
-    out[k] = [_ABSENT if v is configs_lib.MISSING else v for v in values]
+    out[k] = [(_GROUP if _holds_group(tree, k) else _ABSENT) if v is configs_lib.MISSING else v
+              for v, tree in zip(values, trees)]
   return out
 
 
@@ -105,13 +116,21 @@ def summary_table(labels: list[str], runs: list[list[dict]], window: int, at: in
   if evaluations:
     lines += ["", "| evaluation | checkpoint iteration | trials | target success | per scenario | mean actions "
               "| pushes / trial | success with / without a push |", "|---|---|---|---|---|---|---|---|"]
+    # One scenario list for all: numbers in its order (named below the table); else each number named.
+    names = [list(ev.get("scenarios", {})) for ev in evaluations.values()]
+    shared = names[0] if names[0] and all(n == names[0] for n in names) else None
     for label, ev in evaluations.items():
       o, scenarios = ev["overall"], ev.get("scenarios", {})
-      per_scenario = " / ".join(f"{100 * r['success_rate']:.0f}" for r in scenarios.values() if "success_rate" in r)
+      rates = [("-" if r.get("success_rate") is None else f"{100 * r['success_rate']:.0f} %", name)
+               for name, r in scenarios.items()]
+      per_scenario = (" / ".join(rate for rate, _ in rates) if shared else
+                      ", ".join(f"{name} {rate}" for rate, name in rates)) or "-"
       mean = "-" if o.get("mean_actions") is None else f"{o['mean_actions']:.2f}"  # None: no trial succeeded
-      lines.append(f"| {label} | {ev.get('iteration', '?')} | {len(scenarios)} scenario{'s' * (len(scenarios) != 1)}, {o['trials']} trials "
-                   f"| {100 * o['success_rate']:.1f} % | {per_scenario or '-'} % | {mean} "
+      lines.append(f"| {label} | {ev.get('iteration', '?')} | {len(scenarios)} scenario{'s' * (len(scenarios) != 1)}, "
+                   f"{o['trials']} trials | {100 * o['success_rate']:.1f} % | {per_scenario} | {mean} "
                    f"| {o['pushes_per_trial']:.2f} | {push_split(o)} |")
+    if shared:
+      lines += ["", "Per scenario, in this order: " + ", ".join(shared) + "."]
   return "\n".join(lines) + "\n"
 
 
@@ -157,7 +176,8 @@ def main(argv: list[str] | None = None) -> dict:
   diff = config_differences(configs)
   print("Config differences:" if diff else "The configs are identical.")
   for key, values in diff.items():
-    print(f"  {key}: " + "  |  ".join(f"{lab}: {json.dumps(v) if v != _ABSENT else v}" for lab, v in zip(labels, values)))
+    print(f"  {key}: " + "  |  ".join(f"{lab}: {v if v in (_ABSENT, _GROUP) else json.dumps(v)}"
+                                     for lab, v in zip(labels, values)))
   table = summary_table(labels, runs, args.window, args.at, evaluations)
   print()
   print(table, end="")

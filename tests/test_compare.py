@@ -57,8 +57,12 @@ def test_compare_names_the_difference_and_aligns_the_rows(tmp_path, capsys):
   rows = range(20, 30)
   weighted = sum(i / 100 * (i + 1) for i in rows) / sum(i + 1 for i in rows)  # 0.2552, unweighted 0.245
   assert f"| A | 30 | {weighted:.3f} |" in table and "| B | 50 | 0.200 |" in table
-  assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | 40 / 10 % | 3.00 | 0.50 | 4 of 8 / 6 of 32 |" in table
-  assert "| A@3 | 3 | 1 scenario, 4 trials | 0.0 % | 0 % | - | 0.00 | - |" in table
+  # The two evaluations' scenario lists differ, so each per-scenario rate is named.
+  assert "| B@29 | 29 | 2 scenarios, 40 trials | 25.0 % | s1 40 %, s2 10 % | 3.00 | 0.50 | 4 of 8 / 6 of 32 |" in table
+  assert "| A@3 | 3 | 1 scenario, 4 trials | 0.0 % | s1 0 % | - | 0.00 | - |" in table
+  same = compare.main([a, b, "--eval", f"x={evaluation}", "--eval", f"y={evaluation}"])["table"]
+  assert "| x | 29 | 2 scenarios, 40 trials | 25.0 % | 40 % / 10 % |" in same
+  assert "Per scenario, in this order: s1, s2." in same
   assert os.path.getsize(figure) > 10_000
   assert "train.env.reward.partial_grasp" in capsys.readouterr().out
 
@@ -105,8 +109,8 @@ def test_config_differences_list_a_missing_group_setting_by_setting_and_tell_1_f
   a = {"name": "x", "g": {"_type": "G", "p": 1, "q": [1]}, "lr": 1, "flag": True}
   b = {"name": "y", "lr": 1.0, "flag": 1}
   c = {"name": "z", "g": None, "lr": 1, "flag": True}
-  absent = compare._ABSENT
+  absent, group = compare._ABSENT, compare._GROUP
   assert compare.config_differences([a, b, c]) == {
-      "flag": [True, 1, True], "g": [absent, absent, None], "g.p": [1, absent, absent], "g.q": [[1], absent, absent],
+      "flag": [True, 1, True], "g": [group, absent, None], "g.p": [1, absent, absent], "g.q": [[1], absent, absent],
       "lr": [1, 1.0, 1]}
   assert compare.config_differences([a, dict(a, name="other")]) == {}

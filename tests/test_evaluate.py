@@ -129,6 +129,10 @@ def test_summary_counts_the_actions_that_ran_out_of_contact_slots():
   # The one trial that pushed failed, the one that did not push succeeded.
   assert summary["trials_with_push"] == 1
   assert summary["success_rate_with_push"] == 0.0 and summary["success_rate_without_push"] == 1.0
+  trials["pushes"] = [[1.0, 3.0]]  # every trial pushed: no rate for the trials without a push
+  summary = summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
+  assert summary["trials_with_push"] == 2
+  assert summary["success_rate_with_push"] == 0.5 and summary["success_rate_without_push"] is None
   del trials["contacts_saturated"]  # results of an evaluator without the count: none reported
   assert "contacts_saturated" not in summarise({k: np.asarray(v) for k, v in trials.items()}, EvalConfig())
 
@@ -155,3 +159,25 @@ def test_markdown_table_splits_success_by_whether_the_trial_pushed():
   assert "| 1 of 3 / 1 of 1 |" in rows["a"]
   assert "| 0.75 | - |" in rows["old"]
   assert "| 0 of 0 / 2 of 4 |" in rows["overall"]
+
+
+def test_scenario_world_plays_the_scenarios_shapes_and_refuses_another_workspace():
+  import dataclasses
+
+  from mjx_grasp.push_grasp import scenarios as scen_lib
+
+  cfg = configs.get_config("smoke", [], device_count=1)
+  scenarios = scen_lib.load_scenarios(SCENARIOS)
+  banked = dataclasses.replace(cfg.train, env=dataclasses.replace(cfg.train.env, scenario_dir="/a/training/bank"))
+  env_cfg, slots = evaluate_cli.scenario_world(banked, scenarios)
+  pool = scen_lib.pool_for_scenarios(scenarios)
+  # The evaluator's and the oracle's world: no training bank, the scenarios' shapes, no more slots than they have.
+  assert env_cfg.scenario_dir == "" and env_cfg.scene.object_pool == pool
+  assert env_cfg.num_objects == min(cfg.train.env.num_objects, len(pool))
+  assert env_cfg.max_actions == cfg.train.env.max_actions  # each caller sets its own episode length
+  assert slots[0].shape[:2] == (len(scenarios), len(pool))
+  generator_cfg, no_slots = evaluate_cli.scenario_world(cfg.train, None)
+  assert no_slots is None and generator_cfg.scene.object_pool == cfg.train.env.scene.object_pool
+  narrow = [dataclasses.replace(scenarios[0], workspace_size=0.3)]
+  with pytest.raises(ValueError, match=f"'{scenarios[0].name}' is for a 0.3 m workspace but the config's world"):
+    evaluate_cli.scenario_world(cfg.train, narrow)

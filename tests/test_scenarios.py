@@ -296,9 +296,9 @@ def _signature(s: sc.Scenario) -> str:
                            for o in s.objects))
 
 
-@pytest.mark.parametrize("folder, pool, slots_used", [(TRAIN_CPU, CPU_POOL, [4] * 6),
-                                                      (TRAIN_PAPER, PAPER_RUN_POOL, [5, 5, 5, 5, 5, 6])])
-def test_training_scenes_fit_their_pool_and_are_held_out(folder, pool, slots_used):
+@pytest.mark.parametrize("folder, pool, slots_used, max_reach", [(TRAIN_CPU, CPU_POOL, [4] * 6, 0.1),
+                                                                 (TRAIN_PAPER, PAPER_RUN_POOL, [5] * 5 + [6], 0.11)])
+def test_training_scenes_fit_their_pool_and_are_held_out(folder, pool, slots_used, max_reach):
   train = sc.load_scenarios(folder)
   assert len(train) == 6
   bank = sc.scenario_bank(train, pool, 0.448)
@@ -306,27 +306,45 @@ def test_training_scenes_fit_their_pool_and_are_held_out(folder, pool, slots_use
   assert bank.active.sum(1).tolist() == slots_used
   assert [pool[t] for t in bank.target_slot] == [s.objects[s.target_index].shape for s in train]
   # Compact enough to turn anywhere near the centre: every vertex within reach of the footprint's middle.
-  assert np.all(bank.reach < 0.11) and np.all(bank.reach > 0.05)
+  assert np.all(bank.reach < max_reach) and np.all(bank.reach > 0.05)
   # No training scene is an evaluation scene, however turned: the target's neighbours differ in shape or distance.
   evaluation = {_signature(s) for s in sc.load_scenarios(HARD) + sc.load_scenarios(EASY)}
   assert not evaluation & {_signature(s) for s in train}
 
 
-def test_paper_training_scenes_wall_the_target_in_on_four_sides():
-  # Each has a neighbour within 4 mm of each of the target's four sides (in the target's own frame), 5 cm tall or
-  # more: the design that the scenario oracle found to need a push (hard_02, hard_05; docs/results/paper_bank_*).
-  for s in sc.load_scenarios(TRAIN_PAPER):
-    target = s.objects[s.target_index]
-    yaw = sc.matrix_to_euler(sc.euler_to_matrix(*target.euler))[2]
-    c, si = math.cos(-yaw), math.sin(-yaw)
-    sides = set()
-    for o in s.objects:
-      if o is target or _gap(target, o) > 0.004 or sc.world_vertices(o)[:, 2].max() < 0.049:
+def _walled_sides(s: sc.Scenario, max_gap: float = 0.004, min_cover: float = 0.6, min_height: float = 0.049) -> set:
+  """The sides of the target (in its own frame) along which a neighbour at least ``min_height`` tall stands within
+  ``max_gap`` and covers at least ``min_cover`` of the side's length."""
+  target = s.objects[s.target_index]
+  rot = sc.euler_to_matrix(*target.euler)
+  local = lambda o: (sc.world_vertices(o) - np.asarray(target.pos)) @ rot  # noqa: E731  (world -> target frame)
+  t_lo, t_hi = local(target).min(0), local(target).max(0)
+  sides = set()
+  for o in s.objects:
+    if o is target or sc.world_vertices(o)[:, 2].max() < min_height:
+      continue
+    lo, hi = local(o).min(0), local(o).max(0)
+    for axis, other, name in ((0, 1, "x"), (1, 0, "y")):
+      cover = min(hi[other], t_hi[other]) - max(lo[other], t_lo[other])
+      if cover < min_cover * (t_hi[other] - t_lo[other]):
         continue
-      dx, dy = np.subtract(o.pos[:2], target.pos[:2])
-      lx, ly = c * dx - si * dy, si * dx + c * dy
-      sides.add(("+x" if lx > 0 else "-x") if abs(lx) > abs(ly) else ("+y" if ly > 0 else "-y"))
-    assert sides == {"+x", "-x", "+y", "-y"}, (s.name, sides)
+      if -1e-4 <= lo[axis] - t_hi[axis] <= max_gap:
+        sides.add("+" + name)
+      if -1e-4 <= t_lo[axis] - hi[axis] <= max_gap:
+        sides.add("-" + name)
+  return sides
+
+
+def test_paper_training_scenes_wall_the_target_in_on_four_sides():
+  # The design that the scenario oracle found to need a push on every scene (docs/results/paper_bank_2026-12-25/).
+  for s in sc.load_scenarios(TRAIN_PAPER):
+    assert _walled_sides(s) == {"+x", "-x", "+y", "-y"}, s.name
+  # A scene whose target only touches neighbours at two corners is open on those sides.
+  cube = lambda x, y, target=False: sc.ScenarioObject(shape="cube", rgb=(1, 0, 0), pos=(x, y, 0.025),  # noqa: E731
+                                                      euler=(0, 0, 0), target=target)
+  corners = sc.Scenario(name="corners", workspace_size=0.448, objects=(
+      cube(0, 0, True), cube(-0.051, 0), cube(0, -0.051), cube(0.051, 0.04), cube(-0.04, 0.06)))
+  assert _walled_sides(corners) == {"-x", "-y"}
 
 
 def test_scenario_bank_errors_name_the_fix():

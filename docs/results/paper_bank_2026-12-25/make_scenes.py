@@ -4,7 +4,8 @@ open it before a grasp can take it (the scenario oracle checks this: README besi
 apart from the evaluation's hard scenarios (tests/test_scenarios.py checks that none matches one).
 
 Each scene is built in a local frame with the target at the origin, then turned by its own angle; training turns
-and moves each scene again at random (`scene.sample_scenario_poses`). Gaps between faces are 1 mm.
+and moves each scene again at random (`scene.sample_scenario_poses`). Gaps between faces are 1 mm (but 3.5 mm
+between train_p04's cylinder and the pillars, which sit 1 mm from the cubes beside it).
 
   python docs/results/paper_bank_2026-12-25/make_scenes.py [OUT_DIR]
 """
