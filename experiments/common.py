@@ -235,6 +235,11 @@ def evaluate_policies(run_chunk: Any, state: Any, hparams: Any, iterations: int,
   fresh scenes of the last phase). The states it returns are discarded; ``copy_state`` passes each policy a copy
   of ``state``, for a chunk that donates its input.
 
+  An iteration executes the action chosen at the end of the one before (the runner state carries it), so the
+  first iteration after training runs the training policy's last choice: each policy runs one iteration more and
+  its first is left out of the figures (with one evaluation iteration, both policies' figures were that one
+  training action's, the same for both).
+
   Returns {"eval_greedy": {...}, "eval_random_pixel": {...}, "grasp_success_vs_random"}: grasps, grasp success,
   target grasps per grasp, push ratio and actions, numpy arrays of shape () or (runs,).
   """
@@ -248,10 +253,10 @@ def evaluate_policies(run_chunk: Any, state: Any, hparams: Any, iterations: int,
   for name, epsilon in (("greedy", 0.0), ("random_pixel", 1.0)):
     hp = dqn.frozen_policy_hparams(hparams, epsilon)
     rows, s = [], jax.tree.map(jnp.copy, state) if copy_state else state
-    for _ in range(-(-iterations // iterations_per_chunk)):
+    for _ in range(-(-(iterations + 1) // iterations_per_chunk)):
       s, metrics = run_chunk(s, hp)
       rows.append(jax.device_get(metrics))
-    m = {k: np.concatenate([np.asarray(r[k]) for r in rows], axis=-1)[..., :iterations] for k in rows[0]}
+    m = {k: np.concatenate([np.asarray(r[k]) for r in rows], axis=-1)[..., 1:iterations + 1] for k in rows[0]}
     grasps = np.sum(m["num_grasps"], axis=-1)
     per_grasp = lambda x: np.sum(x * m["num_grasps"], axis=-1) / np.maximum(grasps, 1.0)  # noqa: E731
     out[f"eval_{name}"] = {

@@ -159,7 +159,10 @@ def smoke() -> RunConfig:
   train = dqn.TrainConfig(
       env=_env_config(32, **{"num_objects": 2, "scene.object_pool": ("cube", "plank"), "settle_steps": 150}),
       network=QNetConfig(arch="tiny", base_width=4, norm_groups=4, cam_reduction=2),
-      num_scenes=2, num_iterations=4, iterations_per_chunk=2,
+      # One iteration per chunk: XLA inlines a scan of length 1, and the loop-free chunk compiled in 84 s on the
+      # 2-core CPU against 191 s for a scan of 2 (`bench --suite compile --config smoke --parts run_chunk --iters N`,
+      # 2026-12-25); the suite's smoke training is mostly this compile.
+      num_scenes=2, num_iterations=4, iterations_per_chunk=1,
       replay=ReplayConfig(capacity=16, kind="prioritised"), replay_batch=2,
       phases=((0, 1), (2, 2)),
       reset_fraction=0.5,  # one scene per round: the CPU suite exercises partial auto-reset rounds

@@ -216,6 +216,25 @@ def test_side_by_side_runs_evaluate_each_trained_policy_and_keep_the_trained_sta
     assert {k: v[0] for k, v in one_info["evaluation"][policy].items()} == direct[policy]
 
 
+@pytest.mark.parametrize("iterations", [1, 3])
+def test_policy_evaluation_leaves_out_the_action_that_training_chose(iterations):
+  # A chunk whose every iteration reports the epsilon its executed action was chosen with: the action chosen at the
+  # end of the iteration before (the runner state carries it), 0.3 for the one that training left.
+  def run_chunk(chosen_with, hparams):
+    def iteration(chosen_with, _):
+      return hparams.epsilon_start, {"num_grasps": jnp.float32(1.0), "grasp_success": chosen_with,
+                                     "target_success": jnp.float32(0.0), "push_ratio": chosen_with}
+    return jax.lax.scan(iteration, chosen_with, None, length=2)
+
+  out = common.evaluate_policies(run_chunk, jnp.float32(0.3), dqn.default_hparams(()), iterations,
+                                 iterations_per_chunk=2, scenes=4)
+  greedy, random_pixel = out["eval_greedy"], out["eval_random_pixel"]
+  assert greedy["grasps"] == random_pixel["grasps"] == iterations
+  assert greedy["grasp_success"] == greedy["push_ratio"] == 0.0
+  assert random_pixel["grasp_success"] == random_pixel["push_ratio"] == 1.0
+  assert greedy["actions"] == iterations * 4 and out["grasp_success_vs_random"] == -1.0
+
+
 def test_physics_blow_up_stops_with_iteration_and_scene_saved(toy, tmp_path):
   cfg, env, _, _ = toy
   # Same shapes as the fixture's trainer (a persistent-cache hit); the toy world reports a

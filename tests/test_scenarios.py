@@ -347,6 +347,39 @@ def test_paper_training_scenes_wall_the_target_in_on_four_sides():
   assert _walled_sides(corners) == {"-x", "-y"}
 
 
+@pytest.mark.parametrize("script, folder", [("cpu_reproduce_bank_2026-12-17", TRAIN_CPU),
+                                            ("paper_bank_2026-12-25", TRAIN_PAPER)])
+def test_bank_scripts_write_the_shipped_banks_byte_for_byte(script, folder, tmp_path, monkeypatch):
+  import runpy
+  import sys
+
+  path = os.path.join(os.path.dirname(__file__), "..", "docs", "results", script, "make_scenes.py")
+  monkeypatch.setattr(sys, "argv", [path, str(tmp_path)])
+  runpy.run_path(path, run_name="__main__")
+  shipped = sorted(f for f in os.listdir(folder) if f.endswith(".json"))
+  assert sorted(os.listdir(tmp_path)) == shipped
+  for name in shipped:
+    with open(os.path.join(folder, name), "rb") as a, open(tmp_path / name, "rb") as b:
+      assert a.read() == b.read(), name
+
+
+def test_laid_out_turns_the_layout_about_the_centre_and_refuses_overlaps():
+  plank = sc.ScenarioObject(shape="plank", rgb=(0, 0, 1), pos=(0.05, 0.0, 0.0125), euler=(0, 0, 0))
+  target = sc.ScenarioObject(shape="cube", rgb=(1, 0, 0), pos=(0.0, 0.0, 0.025), euler=(0, 0, 0), target=True)
+  turned = sc.turned_about_z(plank, math.pi / 2)
+  np.testing.assert_allclose(turned.pos, (0.0, 0.05, 0.0125), atol=1e-9)
+  np.testing.assert_allclose(sc.euler_to_matrix(*turned.euler), sc.euler_to_matrix(0, 0, math.pi / 2), atol=1e-6)
+  # A layout turned as a whole keeps the distances between its objects.
+  far = dataclasses.replace(plank, pos=(0.0, 0.0626, 0.0125))
+  scene = sc.laid_out("pair", [target, far], 0.7)
+  np.testing.assert_allclose(np.hypot(*np.subtract(scene.objects[1].pos, scene.objects[0].pos)[:2]), 0.0626, atol=2e-5)
+  assert scene.objects[0].target and scene.target_index == 0
+  # 1.5 mm into the target: the loader would take it (2 mm allowed for rounding), a drawn layout may not.
+  near = dataclasses.replace(plank, pos=(0.0, 0.0485, 0.0125))
+  with pytest.raises(sc.ScenarioError, match=r"pair: objects 0 \(cube\) and 1 \(plank\) overlap by 1.5 mm"):
+    sc.laid_out("pair", [target, near], 0.7)
+
+
 def test_scenario_bank_errors_name_the_fix():
   train = sc.load_scenarios(TRAIN_CPU)
   with pytest.raises(ValueError, match=r"needs 1 'cylinder' \(pool has 0\) slots"):

@@ -188,6 +188,7 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
   pushes = np.asarray(results["pushes"], float).ravel()
   n = success.size
   succ_actions = actions[success]
+  pushed = pushes > 0
   out = {
       "trials": int(n),
       "success_rate": float(success.mean()) if n else 0.0,
@@ -200,9 +201,9 @@ def summarise(results: dict[str, np.ndarray], cfg: EvalConfig) -> dict:
       "pushes_per_trial": float(pushes.mean()) if n else 0.0,
       # Does pushing pay where the policy does push? Success of the trials with at least one push against the rest
       # (trials end at the target's grasp, so every push counted came before it).
-      "trials_with_push": int((pushes > 0).sum()),
-      "success_rate_with_push": float(success[pushes > 0].mean()) if (pushes > 0).any() else None,
-      "success_rate_without_push": float(success[pushes == 0].mean()) if (pushes == 0).any() else None,
+      "trials_with_push": int(pushed.sum()),
+      "success_rate_with_push": float(success[pushed].mean()) if pushed.any() else None,
+      "success_rate_without_push": float(success[~pushed].mean()) if not pushed.all() else None,
       "actions_per_trial": float(np.asarray(results["num_actions"]).mean()),
       "physics_ok": bool(np.asarray(results["physics_ok"]).all()),
   }

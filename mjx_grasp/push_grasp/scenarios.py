@@ -236,6 +236,38 @@ def _overlapping_objects(objs: Sequence[ScenarioObject], tolerance: float) -> li
   return out
 
 
+# ------------------------------------------------------------ laying out banks
+
+
+def yawed(euler: Sequence[float], angle: float) -> tuple[float, float, float]:
+  """Euler angles of the orientation ``euler`` turned by ``angle`` about world z (rounded to 1e-6 rad)."""
+  return tuple(round(a, 6) for a in matrix_to_euler(euler_to_matrix(0, 0, angle) @ euler_to_matrix(*euler)))
+
+
+def turned_about_z(obj: ScenarioObject, angle: float) -> ScenarioObject:
+  """``obj`` turned by ``angle`` about the z axis through the workspace centre (position rounded to 10 um)."""
+  c, s = math.cos(angle), math.sin(angle)
+  x, y, z = obj.pos
+  return dataclasses.replace(obj, pos=(round(c * x - s * y, 5), round(s * x + c * y, 5), z),
+                             euler=yawed(obj.euler, angle))
+
+
+def laid_out(name: str, objs: Sequence[ScenarioObject], angle: float, workspace_size: float = 0.448) -> Scenario:
+  """A scene drawn in a local frame about the workspace centre, turned by ``angle`` about z and validated.
+
+  Training banks are drawn this way (a target at the origin, its neighbours placed face to face with millimetre
+  gaps), so a layout error that makes two objects overlap must fail here, by name, rather than be pushed apart by
+  the physics when the scene loads.
+  """
+  scenario = validate(Scenario(name, workspace_size, tuple(turned_about_z(o, angle) for o in objs)), name)
+  overlaps = overlapping_pairs(scenario)
+  if overlaps:
+    i, j, depth = overlaps[0]
+    raise ScenarioError(f"{name}: objects {i} ({objs[i].shape}) and {j} ({objs[j].shape}) overlap by "
+                        f"{depth * 1e3:.1f} mm; move them apart in the layout")
+  return scenario
+
+
 # ---------------------------------------------------------------- validation
 
 

@@ -21,10 +21,6 @@ cyl = CUBE / 2 + GAP + CYL_R            # cylinder beside cube
 plank_y = CUBE / 2 + GAP + PLANK[1] / 2  # flat plank (long along x) beside a cube's y face
 wall_y = CUBE / 2 + GAP + PLANK[2] / 2   # plank on its long edge (a wall along x) beside a cube's y face
 
-def yawed(euler, angle):
-  """Euler angles of the local orientation turned by ``angle`` about world z."""
-  return tuple(round(a, 6) for a in S.matrix_to_euler(S.euler_to_matrix(0, 0, angle) @ S.euler_to_matrix(*euler)))
-
 
 # (name, description, turn, [(shape, rgb, (x, y, z), (rx, ry, rz_local), target)])
 SCENES = [
@@ -49,7 +45,7 @@ SCENES = [
      "against the other cube", -2.2, [("cube", RED, (0, 0, 0.025), (0, 0, 0), True),
                                       ("cube", BLUE, (0, side, 0.025), (0, 0, 0), False),
                                       ("plank", YELLOW, (-CUBE / 2 - GAP - PLANK[2] / 2, 0.025, 0.025),
-                                       yawed((math.pi / 2, 0, 0), math.pi / 2), False),
+                                       S.yawed((math.pi / 2, 0, 0), math.pi / 2), False),
                                       ("cylinder", GREEN, (cyl, side, 0.025), (0, 0, 0), False)]),
     ("train_06_cylinder_target", "the cylinder is the target, walled by two cubes and a flat plank",
      0.2, [("cylinder", RED, (0, 0, 0.025), (0, 0, 0), True), ("cube", BLUE, (cyl, 0, 0.025), (0, 0, 0), False),
@@ -58,18 +54,9 @@ SCENES = [
 ]
 
 
-def turned(xyz, angle):
-  c, s = math.cos(angle), math.sin(angle)
-  x, y, z = xyz
-  return (round(c * x - s * y, 5), round(s * x + c * y, 5), z)
-
-
-os.makedirs(OUT, exist_ok=True)
-for name, description, angle, objs in SCENES:
-  scenario = S.validate(S.Scenario(name=name, workspace_size=0.448, objects=tuple(
-      S.ScenarioObject(shape=shape, rgb=rgb, pos=turned(pos, angle), euler=yawed((rx, ry, rz), angle), target=target)
-      for shape, rgb, pos, (rx, ry, rz), target in objs)))
-  overlaps = S.overlapping_pairs(scenario)
-  assert not overlaps, (name, overlaps)
-  S.save_scenario(os.path.join(OUT, f"{name}.json"), scenario)
-  print(name, "ok")
+if __name__ == "__main__":
+  os.makedirs(OUT, exist_ok=True)
+  for name, description, angle, objs in SCENES:
+    scenario = S.laid_out(name, [S.ScenarioObject(*o) for o in objs], angle)
+    S.save_scenario(os.path.join(OUT, f"{name}.json"), scenario)
+    print(name, "ok")

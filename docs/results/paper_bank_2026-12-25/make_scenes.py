@@ -31,13 +31,8 @@ plank_beside = HALF_CUBE + GAP + HALF_PLANK_T  # to a plank standing on edge
 cyl_beside = HALF_CUBE + GAP + CYL_R
 
 
-def yawed(euler, angle):
-  """Euler angles of the local orientation turned by ``angle`` about world z."""
-  return tuple(round(a, 6) for a in S.matrix_to_euler(S.euler_to_matrix(0, 0, angle) @ S.euler_to_matrix(*euler)))
-
-
 PLANK_EDGE_ALONG_X = (math.pi / 2, 0.0, 0.0)
-PLANK_EDGE_ALONG_Y = yawed(PLANK_EDGE_ALONG_X, math.pi / 2)
+PLANK_EDGE_ALONG_Y = S.yawed(PLANK_EDGE_ALONG_X, math.pi / 2)
 
 # (name, description, turn, [(shape, rgb, (x, y, z), local euler, target)])
 SCENES = [
@@ -83,19 +78,9 @@ SCENES = [
 ]
 
 
-def turned(xyz, angle):
-  c, s = math.cos(angle), math.sin(angle)
-  x, y, z = xyz
-  return (round(c * x - s * y, 5), round(s * x + c * y, 5), z)
-
-
 if __name__ == "__main__":
   os.makedirs(OUT, exist_ok=True)
   for name, description, angle, objs in SCENES:
-    scenario = S.validate(S.Scenario(name=name, workspace_size=0.448, objects=tuple(
-        S.ScenarioObject(shape=shape, rgb=rgb, pos=turned(pos, angle), euler=yawed(euler, angle), target=target)
-        for shape, rgb, pos, euler, target in objs)))
-    overlaps = S.overlapping_pairs(scenario)
-    assert not overlaps, (name, overlaps)
+    scenario = S.laid_out(name, [S.ScenarioObject(*o) for o in objs], angle)
     S.save_scenario(os.path.join(OUT, f"{name}.json"), scenario)
     print(name, "ok:", description)
