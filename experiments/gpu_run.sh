@@ -223,10 +223,13 @@ for s in "$@"; do
       # pass it, checkpoints and summarises. By default PAPER_S - 90: the stop's checkpoint write (its first one,
       # so of unknown length: the replay is ~2.5 GB), the greedy evaluation and the figures must still fit in the
       # stage, which is killed at PAPER_S.
+      # The greedy-vs-random summary after training runs each policy for eval_iterations + 1 iterations (the first
+      # runs training's last choice and is left out): PAPER_CHUNK - 1 keeps it to one chunk per policy.
       paper_s=${PAPER_S:-420}
+      paper_eval=$(( PAPER_CHUNK > 1 ? PAPER_CHUNK - 1 : 1 ))
       stage train-paper $paper_s "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \
         --set train.num_iterations=${PAPER_ITERS:-2500} --set train.iterations_per_chunk=$PAPER_CHUNK \
-        --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$PAPER_CHUNK --set q_map_figures=2 \
+        --set checkpoint_every=${PAPER_ITERS:-2500} --set eval_iterations=$paper_eval --set q_map_figures=2 \
         "${train_set[@]}" --time-limit-s ${PAPER_TIME:-$((paper_s - 90))} ${PAPER_SET:-} ;;
     eval-paper)
       scen=$(eval_scenarios "${EVAL_SCENARIOS:-experiments/scenarios/hard}" "$WORK/eval_scenarios")

@@ -196,7 +196,7 @@ def test_side_by_side_runs_evaluate_each_trained_policy_and_keep_the_trained_sta
   rngs = jnp.stack([jax.random.PRNGKey(7), jax.random.PRNGKey(8)])
   hparams = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * 2), hp)
   lines = []
-  # 3 evaluation iterations: two chunks of 2, the second cut to 1.
+  # 3 evaluation iterations and the first one, left out (it runs training's last choice): two chunks of 2.
   states, _, info = common.train_runs(trainer, rngs, hparams, eval_iterations=3, log=lines.append)
   ev = info["evaluation"]
   for policy in ("eval_greedy", "eval_random_pixel"):
