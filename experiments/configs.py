@@ -173,7 +173,7 @@ def smoke() -> RunConfig:
 
 
 def cpu() -> RunConfig:
-  """A small real run for 2 CPU cores (~15 min): tiny net, 64 x 64 heightmaps, a few scenes."""
+  """A small real run for 2 CPU cores (~10 min): tiny net, 64 x 64 heightmaps, a few scenes."""
   from networks.q_maps import QNetConfig
 
   train = dqn.TrainConfig(
@@ -184,9 +184,9 @@ def cpu() -> RunConfig:
                              "scene.object_pool": ("cube", "cube", "plank", "cylinder")}),
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
       # One iteration per chunk. It compiles in 139 s on the 2-core CPU against 376 s for a chunk of 10 (XLA inlines
-      # a scan of length 1), but runs slower: 2.5 actions/s against 3.5 after the compile. For this run's 160
-      # iterations `make train` took 9.2 min against 11.6 (2026-12-25, README); a much longer run would rather
-      # take longer chunks (--set train.iterations_per_chunk=10).
+      # a scan of length 1): for this run's 160 iterations `make train` took 9.2 min against 11.6 (2026-12-25,
+      # README). Whether the loop-free chunk is slower per iteration is unmeasured (that pair ran 2.5 against 3.5
+      # actions/s after the compile, on paths that had split); a much longer run may rather take longer chunks.
       num_scenes=4, num_iterations=160, iterations_per_chunk=1,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
       phases=((0, 3), (80, 4)),
@@ -201,7 +201,8 @@ def cpu() -> RunConfig:
   hp = HParamsConfig(learning_rate=1e-3, epsilon_decay=0.99)
   # 20 evaluation iterations per policy (80 actions each, and one more left out first: it runs training's last
   # choice, `common.evaluate_policies`), ~70 s for both policies on 2 cores. With 10 the random policy made only
-  # 18 grasps and the measured gap shrank to 0.31 vs 0.17 grasp success (0.39 vs 0.08 with 20).
+  # 18 grasps and the measured gap shrank to 0.31 vs 0.17 grasp success (0.39 vs 0.08 with 20; both before the
+  # first iteration was left out).
   return RunConfig(name="cpu", train=train, hparams=hp, checkpoint_every=40, eval_iterations=20)
 
 

@@ -224,7 +224,8 @@ for s in "$@"; do
       # so of unknown length: the replay is ~2.5 GB), the greedy evaluation and the figures must still fit in the
       # stage, which is killed at PAPER_S.
       # The greedy-vs-random summary after training runs each policy for eval_iterations + 1 iterations (the first
-      # runs training's last choice and is left out): PAPER_CHUNK - 1 keeps it to one chunk per policy.
+      # runs training's last choice and is left out): PAPER_CHUNK - 1 keeps it to one chunk per policy (with
+      # PAPER_CHUNK=1, one evaluation iteration: two chunks of one).
       paper_s=${PAPER_S:-420}
       paper_eval=$(( PAPER_CHUNK > 1 ? PAPER_CHUNK - 1 : 1 ))
       stage train-paper $paper_s "${trainer[@]}" $PY -m experiments.train --config paper --out "$WORK/paper" \

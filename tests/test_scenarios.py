@@ -376,8 +376,15 @@ def test_laid_out_turns_the_layout_about_the_centre_and_refuses_overlaps():
   assert scene.objects[0].target and scene.target_index == 0
   # 1.5 mm into the target: the loader would take it (2 mm allowed for rounding), a drawn layout may not.
   near = dataclasses.replace(plank, pos=(0.0, 0.0485, 0.0125))
-  with pytest.raises(sc.ScenarioError, match=r"pair: objects 0 \(cube\) and 1 \(plank\) overlap by 1.5 mm"):
+  with pytest.raises(sc.ScenarioError, match=r"pair: objects\[0\] \(cube\) and objects\[1\] \(plank\) overlap by 1.5 mm "
+                                          r"\(1 overlapping pair\(s\) in all, at most 1 mm allowed in a drawn layout\)"):
     sc.laid_out("pair", [target, near], 0.7)
+  # Deeper than a loaded file may go: still the layout's message, naming the deepest of the pairs (the planks).
+  deep = dataclasses.replace(plank, pos=(0.0, 0.04, 0.0125))
+  with pytest.raises(sc.ScenarioError, match=r"objects\[1\] \(plank\) and objects\[2\] \(plank\) overlap by 12.5 mm \(3 "):
+    sc.laid_out("pair", [target, near, deep], 0.7)
+  with pytest.raises(sc.ScenarioError, match=r"pair: objects\[1\]: unknown shape 'brick'"):
+    sc.laid_out("pair", [target, dataclasses.replace(plank, shape="brick")], 0.7)
 
 
 def test_scenario_bank_errors_name_the_fix():

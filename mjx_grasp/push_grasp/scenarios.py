@@ -252,20 +252,25 @@ def turned_about_z(obj: ScenarioObject, angle: float) -> ScenarioObject:
                              euler=yawed(obj.euler, angle))
 
 
-def laid_out(name: str, objs: Sequence[ScenarioObject], angle: float, workspace_size: float = 0.448) -> Scenario:
+def laid_out(name: str, objs: Sequence[ScenarioObject], angle: float, workspace_size: float = 0.448,
+             tolerance: float = 1e-3) -> Scenario:
   """A scene drawn in a local frame about the workspace centre, turned by ``angle`` about z and validated.
 
   Training banks are drawn this way (a target at the origin, its neighbours placed face to face with millimetre
-  gaps), so a layout error that makes two objects overlap must fail here, by name, rather than be pushed apart by
-  the physics when the scene loads.
+  gaps), so a drawn layout is held to ``tolerance`` (m) of overlap, stricter than a loaded file's
+  ``MAX_OBJECT_PENETRATION``: a layout error must fail here, by name, rather than be thrown apart by the physics.
   """
-  scenario = validate(Scenario(name, workspace_size, tuple(turned_about_z(o, angle) for o in objs)), name)
-  overlaps = overlapping_pairs(scenario)
+  turned = tuple(turned_about_z(o, angle) for o in objs)
+  wheres = [f"{name}: objects[{i}]" for i in range(len(turned))]
+  for obj, at in zip(turned, wheres):
+    _check_shape(obj.shape, at)
+  overlaps = _overlapping_objects(turned, tolerance)
   if overlaps:
-    i, j, depth = overlaps[0]
-    raise ScenarioError(f"{name}: objects {i} ({objs[i].shape}) and {j} ({objs[j].shape}) overlap by "
-                        f"{depth * 1e3:.1f} mm; move them apart in the layout")
-  return scenario
+    i, j, depth = max(overlaps, key=lambda p: p[2])
+    raise ScenarioError(f"{wheres[i]} ({turned[i].shape}) and objects[{j}] ({turned[j].shape}) overlap by "
+                        f"{depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
+                        f"{tolerance * 1e3:g} mm allowed in a drawn layout); move them apart in the layout")
+  return validate(Scenario(name, workspace_size, turned), name)
 
 
 # ---------------------------------------------------------------- validation
