@@ -185,8 +185,7 @@ def cpu() -> RunConfig:
       network=QNetConfig(arch="tiny", base_width=8, norm_groups=8, cam_reduction=4),
       # One iteration per chunk. It compiles in 139 s on the 2-core CPU against 376 s for a chunk of 10 (XLA inlines
       # a scan of length 1): for this run's 160 iterations `make train` took 9.2 min against 11.6 (2026-12-25,
-      # README). Whether the loop-free chunk is slower per iteration is unmeasured (that pair ran 2.5 against 3.5
-      # actions/s after the compile, on paths that had split); a much longer run may rather take longer chunks.
+      # README); the benchmark from one state ran 6.0 actions/s at chunks of 1 against 5.4 at chunks of 10.
       num_scenes=4, num_iterations=160, iterations_per_chunk=1,
       replay=ReplayConfig(capacity=1024, kind="prioritised"), replay_batch=4,
       phases=((0, 3), (80, 4)),
