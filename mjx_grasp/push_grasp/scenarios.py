@@ -264,12 +264,7 @@ def laid_out(name: str, objs: Sequence[ScenarioObject], angle: float, workspace_
   wheres = [f"{name}: objects[{i}]" for i in range(len(turned))]
   for obj, at in zip(turned, wheres):
     _check_shape(obj.shape, at)
-  overlaps = _overlapping_objects(turned, tolerance)
-  if overlaps:
-    i, j, depth = max(overlaps, key=lambda p: p[2])
-    raise ScenarioError(f"{wheres[i]} ({turned[i].shape}) and objects[{j}] ({turned[j].shape}) overlap by "
-                        f"{depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
-                        f"{tolerance * 1e3:g} mm allowed in a drawn layout); move them apart in the layout")
+  _check_no_overlaps(turned, wheres, tolerance, allowed_in=" in a drawn layout")
   return validate(Scenario(name, workspace_size, turned), name)
 
 
@@ -357,19 +352,22 @@ def _rest_on_table(objs: Sequence[ScenarioObject], wheres: Sequence[str],
   return [_raised(o, dz) if dz else o for o, dz in zip(objs, lift)]
 
 
-def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str]) -> None:
-  """Refuses objects that pass into each other (the physics would fling them apart at the first step).
+def _check_no_overlaps(objs: Sequence[ScenarioObject], wheres: Sequence[str],
+                       tolerance: float = MAX_OBJECT_PENETRATION, allowed_in: str = "") -> None:
+  """Refuses objects that pass into each other by more than ``tolerance`` (m): the physics would fling them apart
+  at the first step.
 
-  ``wheres[i]`` says where object i was read ("file: entry"); the message names the second by its entry alone.
-  Run on the poses as written: lifting one object out of the table below can press it into one stacked on it.
+  ``wheres[i]`` says where object i was read ("file: entry"); the message names the second by its entry alone, and
+  ``allowed_in`` says where the limit holds (e.g. " in a drawn layout"). Run on the poses as written: lifting one
+  object out of the table below can press it into one stacked on it.
   """
-  overlaps = _overlapping_objects(objs, MAX_OBJECT_PENETRATION)
+  overlaps = _overlapping_objects(objs, tolerance)
   if overlaps:
     i, j, depth = max(overlaps, key=lambda p: p[2])
     second = wheres[j].rsplit(": ", 1)[-1]
     raise ScenarioError(f"{wheres[i]} ({objs[i].shape}) and {second} ({objs[j].shape}) overlap "
                         f"by {depth * 1e3:.1f} mm ({len(overlaps)} overlapping pair(s) in all, at most "
-                        f"{MAX_OBJECT_PENETRATION * 1e3:g} mm allowed); move them apart: objects may touch, not "
+                        f"{tolerance * 1e3:g} mm allowed{allowed_in}); move them apart: objects may touch, not "
                         "pass into each other")
 
 
