@@ -1,5 +1,7 @@
 """Train the `smoke` config on the real MJX world, checkpoint it, and evaluate the checkpoint jitted on scenario
-files of each format (native JSON, VPG and GIT text), as `experiments.evaluate` does."""
+files of each format (native JSON, VPG and GIT text), as `experiments.evaluate` does. The evaluation takes one
+action per trial, which compiles in a fraction of a longer scan's time; the multi-action trials themselves (what
+a trial counts, when and why it stops) are tested on the toy world in tests/test_scenario_evaluator.py."""
 
 from __future__ import annotations
 
@@ -57,7 +59,7 @@ def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
   _, out, _, _ = smoke_run
   result_path = tmp_path / "eval.json"
   code = evaluate_cli.main(["--checkpoint", str(out), "--scenarios", SCENARIOS, "--trials", "2",
-                            "--max-actions", "2", "--out", str(result_path)])
+                            "--max-actions", "1", "--out", str(result_path)])
   assert code == 0
   result = json.loads(result_path.read_text())
   assert set(result) >= {"overall", "scenarios", "checkpoint", "device"}
@@ -70,7 +72,7 @@ def test_evaluate_checkpoint_on_each_file_format(smoke_run, tmp_path):
   for r in result["scenarios"].values():
     assert r["trials"] == 2
     assert r["physics_ok"]
-    assert 1.0 <= r["actions_per_trial"] <= 2.0  # every trial ran at least one action
+    assert r["actions_per_trial"] == 1.0  # every trial ran its action
     assert set(r["ends"]) == set(END_REASONS) and abs(sum(r["ends"].values()) - 1.0) < 1e-6
     assert r["ends"]["target grasped"] == r["success_rate"]
     # The maps' best values on the first observation, which the greedy choice compared.

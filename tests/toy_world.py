@@ -5,7 +5,9 @@ to ``num_objects - 1`` grey distractor squares. A grasp whose pixel lies on the
 target succeeds (reward 1, episode done); a grasp on a distractor succeeds with
 reward 0.5 and removes it; a push starting on the target moves it 2 pixels
 along the push direction (reward 0.25). Episodes are cut short (truncated)
-after ``max_actions``.
+after ``max_actions``, or after ``max_no_change`` actions in a row that changed
+nothing, as the MJX world's are. ``reset_to`` starts a given scene (a scenario
+file's slots, as the evaluator passes them).
 A random-pixel grasp succeeds on the target ~9 / (H * W) of the time, so a
 learner that reads the target mask beats it by a wide margin.
 
@@ -47,6 +49,8 @@ class ToyState:
   info: dict
   num_actions: jax.Array
   episode_return: jax.Array
+  no_change_count: jax.Array  # actions in a row that changed nothing
+  target_slot: jax.Array  # always 0: ``reset_to`` puts a scenario's target in block 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +58,7 @@ class ToyConfig:
   size: int = 16
   max_objects: int = 4
   max_actions: int = 5
+  max_no_change: int = 10
 
   @property
   def heightmap_size(self) -> int:
@@ -67,6 +72,7 @@ class ToyWorld:
 
   def __init__(self, cfg: ToyConfig = ToyConfig()):
     self.cfg = cfg
+    self.config = cfg  # the name the evaluator and ``repeats`` read the episode limits under, as the MJX world's
     self.heightmap_size = cfg.size
     self.pixel_size = 0.01  # metres per pixel (a 16 cm table at the default size)
     self.num_rotations = 16
@@ -104,9 +110,23 @@ class ToyWorld:
     n = self.cfg.max_objects
     centres = jax.random.randint(rng, (n, 2), 2, self.cfg.size - 2, dtype=jnp.int32)
     active = jnp.arange(n) < jnp.clip(num_objects, 1, n)
+    return self._start(centres, active)
+
+  def reset_to(self, rng, slot_pos, slot_quat, slot_rgb, active, target_slot, position_jitter=0.0, yaw_jitter=0.0):
+    """The scene of ``scenarios.scenario_to_slots``-like arrays: block i's centre at pixel (row, col) = slot_pos[i,
+    :2] / pixel_size (shifted by ``position_jitter`` metres of noise, then rounded), the target slot's block as the
+    target. Blocks are axis-aligned squares of fixed colours, so quaternions, colours and yaw play no part."""
+    del slot_quat, slot_rgb, yaw_jitter
+    shift = position_jitter * jax.random.normal(rng, slot_pos[:, :2].shape)
+    centres = jnp.clip(jnp.round((slot_pos[:, :2] + shift) / self.pixel_size), 2, self.cfg.size - 3).astype(jnp.int32)
+    first = jnp.arange(centres.shape[0]).at[0].set(target_slot).at[target_slot].set(0)  # the target to block 0
+    return self._start(centres[first], jnp.asarray(active, bool)[first])
+
+  def _start(self, centres, active):
     return ToyState(
         centres=centres, active=active, obs=self._render(centres, active), reward=jnp.float32(0.0),
         done=jnp.bool_(False), info=self._info(), num_actions=jnp.int32(0), episode_return=jnp.float32(0.0),
+        no_change_count=jnp.int32(0), target_slot=jnp.int32(0),
     )
 
   def step(self, state, action, rng, reward_weights):
@@ -130,16 +150,20 @@ class ToyWorld:
               + pushed * reward_weights["push_target"]).astype(jnp.float32)
     num_actions = state.num_actions + 1
     ret = state.episode_return + reward
-    truncated = ~target_grasped & (num_actions >= self.cfg.max_actions)  # cut short by the limit, not ended
+    changed = pushed | target_grasped | other_grasped
+    no_change = jnp.where(changed, 0, state.no_change_count + 1)
+    # Cut short by a limit, not ended.
+    truncated = ~target_grasped & ((num_actions >= self.cfg.max_actions) | (no_change >= self.cfg.max_no_change))
     done = target_grasped | truncated
     info = self._info(
         grasp_success=(target_grasped | other_grasped).astype(jnp.float32),
         target_grasped=target_grasped.astype(jnp.float32),
         push=(~is_grasp).astype(jnp.float32), grasp=is_grasp.astype(jnp.float32),
-        scene_changed=(pushed | target_grasped | other_grasped).astype(jnp.float32),
+        scene_changed=changed.astype(jnp.float32),
         push_touched_target=pushed.astype(jnp.float32), truncated=truncated.astype(jnp.float32),
         num_actions=num_actions, episode_return=ret,
-        physics_ok=num_actions != reward_weights["physics_fail_at"].astype(jnp.int32),
+        physics_ok=num_actions != jnp.asarray(reward_weights["physics_fail_at"]).astype(jnp.int32),
     )
     return ToyState(centres=centres, active=active, obs=self._render(centres, active), reward=reward, done=done,
-                    info=info, num_actions=num_actions, episode_return=ret)
+                    info=info, num_actions=num_actions, episode_return=ret, no_change_count=no_change,
+                    target_slot=state.target_slot)
