@@ -19,11 +19,31 @@ def test_networks_benchmark_reports_inference_and_sgd_figures_with_progress(tmp_
   assert figures["infer_ms_per_call"] > 0 and figures["inferences_per_s"] > 0
   assert figures["gflops_per_inference"] > 0 and figures["flops_source"] == "jaxpr"
   assert figures["sgd_ms_per_step"] > 0 and figures["sgd_batch_scenes"] == 2
-  progress = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[bench networks float32]")]
-  assert [line.split("] ")[1].split(" ")[0] for line in progress[:5]] == ["tiny", "initialised", "inference",
-                                                                           "rotation", "SGD"]
-  assert len(progress) == 6 and progress[5].endswith("ms per SGD step of 2 scene(s)")
+  assert 0 < figures["train_lower_s"] <= figures["train_compile_s"]
+  progress = [line.split("] ")[1] for line in capsys.readouterr().out.splitlines()
+              if line.startswith("[bench networks float32]")]
+  # A line before each slow part of the SGD step too: a call cut off in a minutes-long compile says which part.
+  assert [line.split(" ")[0] for line in progress[:4]] == ["tiny", "initialised", "inference", "rotation"]
+  assert [line.split(";")[0].split(" in ")[0] for line in progress[4:8]] == [
+      "SGD step: counting its FLOPs ...", "SGD step: counted", "SGD step: lowered", "SGD step compiled"]
+  assert len(progress) == 9 and progress[8].endswith("ms per SGD step of 2 scene(s)")
   assert figures["rotation_resample_ms_per_call"] > 0 and "breakdown_ms_per_call" not in figures
+
+
+def test_networks_benchmark_can_time_the_sgd_step_alone(tmp_path, capsys):
+  out = tmp_path / "networks.json"
+  assert bench.main(["--suite", "networks", "--arch", "tiny", "--resolution", "32", "--batch", "1", "--iters", "1",
+                     "--warmup", "0", "--dtype", "float32", "--skip-inference", "--json", str(out)]) == 0
+  result = json.loads(out.read_text())
+  figures = result["results"]["float32"]
+  assert result["config"]["skip_inference"] and figures["sgd_ms_per_step"] > 0 and figures["params"] > 0
+  assert not {"infer_ms_per_call", "infer_compile_s", "rotation_resample_ms_per_call"} & set(figures)
+  assert "compiling inference" not in capsys.readouterr().out
+  for conflict in ("--skip-train", "--breakdown"):  # refused before anything is built
+    assert bench.main(["--suite", "networks", "--arch", "tiny", "--resolution", "32", "--skip-inference",
+                       conflict]) != 0
+    err = capsys.readouterr().err
+    assert "--skip-inference measures the SGD step alone: drop --skip-train" in err and conflict in err
 
 
 def test_networks_breakdown_times_each_part_of_the_acting_pass(tmp_path):

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="colour_depth: VPG's colour + mask and depth trunks (the vpg_target network with "
                            "--arch densenet121 --no-cam)")
   parser.add_argument("--skip-train", action="store_true", help="only measure inference")
+  parser.add_argument("--skip-inference", action="store_true",
+                      help="only measure the SGD step (so that a big network's long compile has the whole time limit)")
   parser.add_argument("--breakdown", action="store_true",
                       help="also time the trunks + heads alone on ready canvases, as configured and without CAM "
                            "and / or normalisation layers (one more compile each), to show where the acting "
@@ -163,10 +165,7 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
   import jax
   import jax.numpy as jnp
   import numpy as np
-  import optax
 
-  from experiments.benchmarks.flops import count_flops
-  from networks import rotation
   from networks.q_maps import QNetConfig, make_q_network
   from networks.resnet import count_params
 
@@ -192,8 +191,27 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
       "params": count_params(variables["params"]),
       "init_s": round(init_s, 2),
   }
-  _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params); compiling inference ...")
   peak = _peak(dtype, device, args.peak_tflops)
+  if args.skip_inference:
+    _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params)")
+  else:
+    _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params); compiling inference ...")
+    result.update(_inference(args, net, cfg, variables, (colour, depth, mask), dtype, peak))
+  if not args.skip_train:
+    result.update(_sgd_step(args, net, cfg, variables, (colour, depth, mask), dtype, peak, rng))
+  result["peak_tflops_used"] = peak
+  return result
+
+
+def _inference(args: argparse.Namespace, net: Any, cfg: Any, variables: Any, obs: tuple, dtype: str,
+               peak: float | None) -> dict:
+  import jax
+
+  from experiments.benchmarks.flops import count_flops
+
+  colour, depth, mask = obs
+  b = args.batch
+  result: dict[str, Any] = {}
 
   # Inference: all R rotations of B scenes through the trunk as one batch of B * R canvases.
   t0 = time.perf_counter()
@@ -216,60 +234,79 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
       result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
 
   result.update(_acting_parts(args, cfg, net, (colour, depth, mask), dtype, sec))
+  return result
 
-  if not args.skip_train:
-    tx = optax.chain(optax.add_decayed_weights(2e-5), optax.sgd(1e-4, momentum=0.9))
-    opt_state = jax.jit(tx.init)(variables["params"])
-    # A DQN-like batch: executed primitive, rotation and pixel per scene, and a target value.
-    primitive = jnp.asarray(rng.integers(0, 2, b), jnp.int32)
-    k = jnp.asarray(rng.integers(0, r, b), jnp.int32)
-    rows = jnp.asarray(rng.integers(0, n, b), jnp.int32)
-    cols = jnp.asarray(rng.integers(0, n, b), jnp.int32)
-    target = jnp.asarray(rng.uniform(0, 1, b), jnp.float32)
-    rotations = jnp.stack([k, rotation.half_turn(k, r)], axis=1)
 
-    def loss_fn(params, batch_stats):
-      vs = {"params": params, **({"batch_stats": batch_stats} if batch_stats is not None else {})}
-      (q_push, q_grasp), new_vs = net.apply_rotations(vs, colour, depth, mask, rotations, True)
-      idx = jnp.arange(b)
-      q_k = jnp.where(primitive == 0, q_push[idx, 0, rows, cols], q_grasp[idx, 0, rows, cols])
-      loss = optax.huber_loss(q_k, target)
-      # A parallel-jaw grasp at k is the grasp at k + R/2: VPG trains that rotation with the same label.
-      loss = loss + jnp.where(primitive == 1, optax.huber_loss(q_grasp[idx, 1, rows, cols], target), 0.0)
-      return jnp.mean(loss), new_vs.get("batch_stats")
+def _sgd_step(args: argparse.Namespace, net: Any, cfg: Any, variables: Any, obs: tuple, dtype: str,
+              peak: float | None, rng: Any) -> dict:
+  """One SGD step of a DQN-like loss on the executed pixels, compiled and timed; a progress line before each of its
+  slow parts (a big network's FLOP count, lowering and compile each take minutes on a GPU)."""
+  import jax
+  import jax.numpy as jnp
+  import optax
 
-    def sgd_step(params, batch_stats, opt_state):
-      (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, batch_stats)
-      updates, opt_state = tx.update(grads, opt_state, params)
-      return optax.apply_updates(params, updates), batch_stats, opt_state, loss
+  from experiments.benchmarks.flops import count_flops
+  from networks import rotation
 
-    state = (variables["params"], variables.get("batch_stats"), opt_state)
-    # Counted before the step runs: it donates (deletes) these buffers.
-    flops, result["sgd_flops_source"] = count_flops(sgd_step, *state), "jaxpr"
-    t0 = time.perf_counter()
-    step_lowered = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state)
-    step = step_lowered.compile()
-    result["train_compile_s"] = round(time.perf_counter() - t0, 2)
-    _say(dtype, f"SGD step compiled in {result['train_compile_s']:.1f} s; timing ...")
-    for _ in range(args.warmup):
-      state = step(*state)[:3]
-    jax.block_until_ready(state)
-    start = time.perf_counter()
-    for _ in range(args.iters):
-      *state, loss = step(*state)
-    jax.block_until_ready(loss)
-    sec = (time.perf_counter() - start) / args.iters
-    result["sgd_steps_per_s"] = round(1.0 / sec, 3)
-    result["sgd_ms_per_step"] = round(sec * 1e3, 3)
-    result["sgd_batch_scenes"] = b
-    result["sgd_final_loss"] = float(loss)
-    _say(dtype, f"{sec * 1e3:.2f} ms per SGD step of {b} scene(s)")
-    result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
-    achieved = flops / sec / 1e12
-    result["sgd_tflops_per_s"] = round(achieved, 3)
-    if peak:
-      result["sgd_fraction_of_peak"] = round(achieved / peak, 4)
-  result["peak_tflops_used"] = peak
+  colour, depth, mask = obs
+  n, b, r = args.resolution, args.batch, cfg.num_rotations
+  result: dict[str, Any] = {}
+  tx = optax.chain(optax.add_decayed_weights(2e-5), optax.sgd(1e-4, momentum=0.9))
+  opt_state = jax.jit(tx.init)(variables["params"])
+  # A DQN-like batch: executed primitive, rotation and pixel per scene, and a target value.
+  primitive = jnp.asarray(rng.integers(0, 2, b), jnp.int32)
+  k = jnp.asarray(rng.integers(0, r, b), jnp.int32)
+  rows = jnp.asarray(rng.integers(0, n, b), jnp.int32)
+  cols = jnp.asarray(rng.integers(0, n, b), jnp.int32)
+  target = jnp.asarray(rng.uniform(0, 1, b), jnp.float32)
+  rotations = jnp.stack([k, rotation.half_turn(k, r)], axis=1)
+
+  def loss_fn(params, batch_stats):
+    vs = {"params": params, **({"batch_stats": batch_stats} if batch_stats is not None else {})}
+    (q_push, q_grasp), new_vs = net.apply_rotations(vs, colour, depth, mask, rotations, True)
+    idx = jnp.arange(b)
+    q_k = jnp.where(primitive == 0, q_push[idx, 0, rows, cols], q_grasp[idx, 0, rows, cols])
+    loss = optax.huber_loss(q_k, target)
+    # A parallel-jaw grasp at k is the grasp at k + R/2: VPG trains that rotation with the same label.
+    loss = loss + jnp.where(primitive == 1, optax.huber_loss(q_grasp[idx, 1, rows, cols], target), 0.0)
+    return jnp.mean(loss), new_vs.get("batch_stats")
+
+  def sgd_step(params, batch_stats, opt_state):
+    (loss, batch_stats), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, batch_stats)
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), batch_stats, opt_state, loss
+
+  state = (variables["params"], variables.get("batch_stats"), opt_state)
+  _say(dtype, "SGD step: counting its FLOPs ...")
+  # Counted before the step runs: it donates (deletes) these buffers.
+  t0 = time.perf_counter()
+  flops, result["sgd_flops_source"] = count_flops(sgd_step, *state), "jaxpr"
+  _say(dtype, f"SGD step: counted in {time.perf_counter() - t0:.1f} s; lowering ...")
+  t0 = time.perf_counter()
+  step_lowered = jax.jit(sgd_step, donate_argnums=(0, 1, 2)).lower(*state)
+  result["train_lower_s"] = round(time.perf_counter() - t0, 2)
+  _say(dtype, f"SGD step: lowered in {result['train_lower_s']:.1f} s; compiling ...")
+  step = step_lowered.compile()
+  result["train_compile_s"] = round(time.perf_counter() - t0, 2)  # lowering included, as before it was split out
+  _say(dtype, f"SGD step compiled in {result['train_compile_s']:.1f} s, lowering included; timing ...")
+  for _ in range(args.warmup):
+    state = step(*state)[:3]
+  jax.block_until_ready(state)
+  start = time.perf_counter()
+  for _ in range(args.iters):
+    *state, loss = step(*state)
+  jax.block_until_ready(loss)
+  sec = (time.perf_counter() - start) / args.iters
+  result["sgd_steps_per_s"] = round(1.0 / sec, 3)
+  result["sgd_ms_per_step"] = round(sec * 1e3, 3)
+  result["sgd_batch_scenes"] = b
+  result["sgd_final_loss"] = float(loss)
+  _say(dtype, f"{sec * 1e3:.2f} ms per SGD step of {b} scene(s)")
+  result["gflops_per_sgd_step"] = round(flops / 1e9, 3)
+  achieved = flops / sec / 1e12
+  result["sgd_tflops_per_s"] = round(achieved, 3)
+  if peak:
+    result["sgd_fraction_of_peak"] = round(achieved / peak, 4)
   return result
 
 
@@ -280,6 +317,9 @@ def run(args: argparse.Namespace) -> dict:
 
   if args.batch < 1 or args.iters < 1 or args.warmup < 0:
     raise ValueError(f"--batch ({args.batch}) and --iters ({args.iters}) must be >= 1 and --warmup >= 0")
+  if args.skip_inference and (args.skip_train or args.breakdown):
+    raise ValueError("--skip-inference measures the SGD step alone: drop --skip-train (nothing would be left to "
+                     "measure) or --breakdown (the acting pass's parts need the acting pass)")
   device = device_info()
   dtypes = ("float32", "bfloat16") if args.dtype == "both" else (args.dtype,)
   results = {}
@@ -292,7 +332,8 @@ def run(args: argparse.Namespace) -> dict:
                  "warmup": args.warmup,
                  "output_stride": args.output_stride, "norm": args.norm, "head": args.head,
                  "shared_trunk": args.shared_trunk, "cam": not args.no_cam, "streams": args.streams,
-                 "fp32_precision": args.fp32_precision, "breakdown": args.breakdown},
+                 "fp32_precision": args.fp32_precision, "breakdown": args.breakdown,
+                 "skip_inference": args.skip_inference, "skip_train": args.skip_train},
       "peaks_note": "bf16 800 TFLOP/s (measured H100 matmul), fp32 67 TFLOP/s (H100 non-tensor); TF32 495",
       "results": results,
       "device_name": device["name"],
