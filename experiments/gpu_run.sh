@@ -8,8 +8,9 @@
 #                      adds benchmark arguments (e.g. "--norm batch", "--no-cam", "--skip-train", "--breakdown"), NET_TAG names the
 #                      stage's log and JSON (bench-net-TAG), so that variants in one call keep each other's
 #   bench-net-vpg      the same for the vpg_target baseline's network: per primitive a DenseNet-121 on colour + mask
-#                      and one on depth (bf16 unless NET_DTYPE; NET_ARGS as bench-net's, e.g. "--skip-inference": its
-#                      SGD step alone, which was still compiling ~390 s into a 480-s stage on an H200)
+#                      and one on depth (bf16 unless NET_DTYPE); VPG_NET_ARGS adds benchmark arguments, e.g.
+#                      "--skip-inference": its SGD step alone (~115, ~230 and ~390 s in that step, in three calls on
+#                      H200s, did not see it finish)
 #   bench-catch        ball-catch training, CATCH_ENVS trials per update (more benchmark arguments in CATCH_BENCH_ARGS,
 #                      e.g. "--set physics_unroll=20")
 #   bench-catch-sweep  64 settings x CATCH_SWEEP_ENVS trials vmapped into one call
@@ -189,7 +190,7 @@ for s in "$@"; do
     bench-net-vpg)
       stage bench-net-vpg ${NET_S:-300} $PY -m experiments.bench --suite networks --arch densenet121 --no-cam \
         --streams colour_depth --resolution 224 --batch ${NET_BATCH:-8} --iters 10 --dtype ${NET_DTYPE:-bfloat16} \
-        ${NET_ARGS:-} --json "$WORK/bench_networks_vpg.json" ;;
+        ${VPG_NET_ARGS:-} --json "$WORK/bench_networks_vpg.json" ;;
     bench-catch)
       bench_catch bench-catch ${CATCH_ENVS:-4096} ${CATCH_BENCH_ARGS:-} ;;
     bench-catch-latency)

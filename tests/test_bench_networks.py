@@ -39,11 +39,13 @@ def test_networks_benchmark_can_time_the_sgd_step_alone(tmp_path, capsys):
   assert result["config"]["skip_inference"] and figures["sgd_ms_per_step"] > 0 and figures["params"] > 0
   assert not {"infer_ms_per_call", "infer_compile_s", "rotation_resample_ms_per_call"} & set(figures)
   assert "compiling inference" not in capsys.readouterr().out
-  for conflict in ("--skip-train", "--breakdown"):  # refused before anything is built
+  refusals = {"--skip-train": "--skip-train skips it: nothing would be left to measure",
+              "--breakdown": "--breakdown times the acting pass's parts"}
+  for conflict, why in refusals.items():  # refused before anything is built
     assert bench.main(["--suite", "networks", "--arch", "tiny", "--resolution", "32", "--skip-inference",
-                       conflict]) != 0
+                       conflict]) == 2
     err = capsys.readouterr().err
-    assert "--skip-inference measures the SGD step alone: drop --skip-train" in err and conflict in err
+    assert "--skip-inference measures the SGD step alone" in err and why in err and "drop one of them" in err
 
 
 def test_networks_breakdown_times_each_part_of_the_acting_pass(tmp_path):

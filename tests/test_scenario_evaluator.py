@@ -154,3 +154,26 @@ def test_each_trial_starts_from_its_own_jittered_scene():
   first_rows = np.asarray(results["first_grasp_q"]) - 2.0  # the target's centre row (its lowest row + 1)
   assert all(len(set(row)) > 1 for row in first_rows), first_rows
   np.testing.assert_array_equal(np.asarray(results["success"]), 1.0)
+
+
+class FailingToyWorld(ToyWorld):
+  """The toy world whose physics fails at its second action and ends the episode there, as the MJX world's does."""
+
+  def default_reward_weights(self):
+    return {**super().default_reward_weights(), "physics_fail_at": 2.0}
+
+  def step(self, state, action, rng, reward_weights):
+    stepped = super().step(state, action, rng, reward_weights)
+    return stepped.replace(done=stepped.done | ~stepped.info["physics_ok"])
+
+
+def test_a_physics_failure_ends_the_trial_and_marks_it():
+  world = FailingToyWorld(WORLD.cfg)
+  cfg = EvalConfig(max_actions=6, position_jitter=0.0, yaw_jitter=0.0)
+  evaluate = jax.jit(make_scenario_evaluator(world, scripted_q_maps, cfg), static_argnames="trials")
+  results = {k: np.asarray(v) for k, v in evaluate(policy(push=3.0), jax.random.PRNGKey(0), *slots(),
+                                                   trials=TRIALS).items()}
+  np.testing.assert_array_equal(results["num_actions"], 2.0)  # stopped at the failing action, not run on
+  assert not results["physics_ok"].any()
+  assert ends(results) == [["physics failure"] * TRIALS] * 2
+  assert summarise(results, cfg)["physics_ok"] is False

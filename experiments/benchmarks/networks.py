@@ -317,9 +317,12 @@ def run(args: argparse.Namespace) -> dict:
 
   if args.batch < 1 or args.iters < 1 or args.warmup < 0:
     raise ValueError(f"--batch ({args.batch}) and --iters ({args.iters}) must be >= 1 and --warmup >= 0")
-  if args.skip_inference and (args.skip_train or args.breakdown):
-    raise ValueError("--skip-inference measures the SGD step alone: drop --skip-train (nothing would be left to "
-                     "measure) or --breakdown (the acting pass's parts need the acting pass)")
+  if args.skip_inference and args.skip_train:
+    raise ValueError("--skip-inference measures the SGD step alone and --skip-train skips it: nothing would be left "
+                     "to measure; drop one of them")
+  if args.skip_inference and args.breakdown:
+    raise ValueError("--skip-inference measures the SGD step alone, but --breakdown times the acting pass's parts: "
+                     "drop one of them")
   device = device_info()
   dtypes = ("float32", "bfloat16") if args.dtype == "both" else (args.dtype,)
   results = {}
