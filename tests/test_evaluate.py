@@ -1,7 +1,8 @@
 """Train the `smoke` config on the real MJX world, checkpoint it, and evaluate the checkpoint jitted on scenario
 files of each format (native JSON, VPG and GIT text), as `experiments.evaluate` does. The evaluation takes one
 action per trial, which compiles in a fraction of a longer scan's time; the multi-action trials themselves (what
-a trial counts, when and why it stops) are tested on the toy world in tests/test_scenario_evaluator.py."""
+a trial counts, when and why it stops) are tested on the toy world in tests/test_scenario_evaluator.py. So no test
+here steps the MJX world twice inside the evaluator (the smoke training above steps it from stepped states)."""
 
 from __future__ import annotations
 
