@@ -1,8 +1,9 @@
 """Train the `smoke` config on the real MJX world, checkpoint it, and evaluate the checkpoint jitted on scenario
 files of each format (native JSON, VPG and GIT text), as `experiments.evaluate` does. The evaluation takes one
-action per trial: 64-68 s against 124-128 s for two (docs/results/eval_one_action_2026-12-25/); the multi-action trials themselves (what
-a trial counts, when and why it stops) are tested on the toy world in tests/test_scenario_evaluator.py. So no test
-here steps the MJX world twice inside the evaluator (the smoke training above steps it from stepped states)."""
+action per trial: 64-68 s against 124-128 s for two (docs/results/eval_one_action_2026-12-25/). The multi-action
+trials themselves (what a trial counts, when and why it stops) are tested on the toy world in
+tests/test_scenario_evaluator.py, so no test here steps the MJX world twice inside the evaluator (the smoke
+training above steps it from stepped states)."""
 
 from __future__ import annotations
 
