@@ -34,8 +34,12 @@ def scripted_q_maps(weights, colour, depth, target_mask):
   q_grasp = (weights["target"] * target + weights["other"] * (occupied & ~target)
              + weights["table"] * ~occupied)
   q_push = weights["push"] * target
-  spread = lambda q: jnp.broadcast_to(q[:, None].astype(jnp.float32), (q.shape[0], WORLD.num_rotations) + q.shape[1:])  # noqa: E731
-  return spread(q_push), spread(q_grasp)
+  return spread_over_rotations(q_push), spread_over_rotations(q_grasp)
+
+
+def spread_over_rotations(q):
+  """(B, H, W) -> (B, R, H, W), the same map at every rotation."""
+  return jnp.broadcast_to(q[:, None].astype(jnp.float32), (q.shape[0], WORLD.num_rotations) + q.shape[1:])
 
 
 def policy(target=1.0, other=0.0, table=0.0, push=0.0):
@@ -145,8 +149,7 @@ def test_each_trial_starts_from_its_own_jittered_scene():
   def q_maps(weights, colour, depth, target_mask):
     rows = jnp.arange(target_mask.shape[1], dtype=jnp.float32)[None, :, None]
     q_push, _ = scripted_q_maps(weights, colour, depth, target_mask)
-    q_grasp = target_mask * (1.0 + rows)
-    return q_push, jnp.broadcast_to(q_grasp[:, None], q_push.shape)
+    return q_push, spread_over_rotations(target_mask * (1.0 + rows))
 
   cfg = EvalConfig(max_actions=1, position_jitter=0.015, yaw_jitter=0.0)
   evaluate = jax.jit(make_scenario_evaluator(WORLD, q_maps, cfg), static_argnames="trials")
