@@ -53,7 +53,9 @@ def lower_and_compile(fn, fn_args: tuple, label: str):
 def add_arguments(parser) -> None:
   parser.add_argument("--config", default="paper", help="named training config (experiments/configs.py)")
   parser.add_argument("--batch", type=int, default=None, help="scenes B (default: the config's)")
-  parser.add_argument("--iters", type=int, default=1, help="iterations per chunk (the scan body compiles once; a chunk of 1 is inlined by XLA and compiles in under half the time)")
+  parser.add_argument("--iters", type=int, default=1,
+                      help="iterations per chunk (the scan body compiles once; XLA inlines a chunk of 1, which on "
+                           "the CPU compiles in under half the time)")
   parser.add_argument("--parts", default=",".join(PARTS), help=f"comma list, in this order, of {', '.join(PARTS)}")
   parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
   parser.add_argument("--run", action="store_true", help="also run each compiled part and time it")

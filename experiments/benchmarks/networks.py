@@ -192,13 +192,14 @@ def _bench_dtype(args: argparse.Namespace, dtype: str, device: dict) -> dict:
       "init_s": round(init_s, 2),
   }
   peak = _peak(dtype, device, args.peak_tflops)
+  obs = (colour, depth, mask)
   if args.skip_inference:
     _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params)")
   else:
     _say(dtype, f"initialised in {init_s:.1f} s ({result['params']:,} params); compiling inference ...")
-    result.update(_inference(args, net, cfg, variables, (colour, depth, mask), dtype, peak))
+    result.update(_inference(args, net, cfg, variables, obs, dtype, peak))
   if not args.skip_train:
-    result.update(_sgd_step(args, net, cfg, variables, (colour, depth, mask), dtype, peak, rng))
+    result.update(_sgd_step(args, net, cfg, variables, obs, dtype, peak, rng))
   result["peak_tflops_used"] = peak
   return result
 
@@ -233,7 +234,7 @@ def _inference(args: argparse.Namespace, net: Any, cfg: Any, variables: Any, obs
     if dtype == "float32" and args.peak_tflops is None:
       result["infer_fraction_of_tf32_peak"] = round(achieved / TF32_PEAK_TFLOPS, 4)
 
-  result.update(_acting_parts(args, cfg, net, (colour, depth, mask), dtype, sec))
+  result.update(_acting_parts(args, cfg, net, obs, dtype, sec))
   return result
 
 

@@ -261,11 +261,8 @@ def laid_out(name: str, objs: Sequence[ScenarioObject], angle: float, workspace_
   ``MAX_OBJECT_PENETRATION``: a layout error must fail here, by name, rather than be thrown apart by the physics.
   """
   turned = tuple(turned_about_z(o, angle) for o in objs)
-  wheres = [f"{name}: objects[{i}]" for i in range(len(turned))]
-  for obj, at in zip(turned, wheres):
-    _check_shape(obj.shape, at)
-  _check_no_overlaps(turned, wheres, tolerance, allowed_in=" in a drawn layout")
-  return validate(Scenario(name, workspace_size, turned), name)
+  return validate(Scenario(name, workspace_size, turned), name, max_overlap=tolerance,
+                  overlap_limit_in=" in a drawn layout")
 
 
 # ---------------------------------------------------------------- validation
@@ -388,9 +385,12 @@ def _check_one_target(objs: Sequence[ScenarioObject], path: str, fix: str) -> No
                         f"one target ({fix})")
 
 
-def validate(scenario: Scenario, where: str = "",
-             max_penetration: float = MAX_TABLE_PENETRATION) -> Scenario:
-  """Checks a scenario and lifts objects slightly into the table onto it."""
+def validate(scenario: Scenario, where: str = "", max_penetration: float = MAX_TABLE_PENETRATION,
+             max_overlap: float = MAX_OBJECT_PENETRATION, overlap_limit_in: str = "") -> Scenario:
+  """Checks a scenario and lifts objects slightly into the table onto it.
+
+  ``max_overlap`` (m): how far two objects may pass into each other; ``overlap_limit_in`` names where a limit
+  other than a loaded file's holds, in the refusal (e.g. " in a drawn layout", ``laid_out``)."""
   where = where or scenario.name
   if not scenario.workspace_size > 0:
     raise ScenarioError(f"{where}: workspace size must be > 0 m, got "
@@ -407,7 +407,7 @@ def validate(scenario: Scenario, where: str = "",
         euler=_finite_triple(obj.euler, "euler", at, "give [rx, ry, rz] in radians"),
         target=bool(obj.target)))
   wheres = [f"{where}: objects[{i}]" for i in range(len(written))]
-  _check_no_overlaps(written, wheres)
+  _check_no_overlaps(written, wheres, max_overlap, overlap_limit_in)
   fixed = _rest_on_table(written, wheres, max_penetration)
   for obj, at in zip(fixed, wheres):
     _check_in_workspace(obj, scenario.workspace_size, at)
